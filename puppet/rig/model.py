@@ -1,0 +1,121 @@
+"""The rig model: skeleton + buses + servo mapping + poses + safety settings (frozen, SI units)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from puppet.errors import UnknownNameError
+from puppet.kinematics.skeleton import Skeleton
+from puppet.servos.models import ServoModel
+from puppet.servos.units import JointMapping
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """One serial bus of the rig.
+
+    Attributes:
+        name: bus name used by servo mappings.
+        driver: ``dynamixel`` or ``feetech``.
+        protocol: 1 or 2 for Dynamixel; ``sts`` or ``scs`` for Feetech (byte order).
+        port: device path or pyserial URL; ``None`` when not given (then the simulator is the default).
+        baud: [bit/s].
+        timeout: per-transaction timeout [s] the driver enforces.
+        retries: how many times a failed transaction is retried.
+    """
+
+    name: str
+    driver: str
+    protocol: int | str
+    port: str | None
+    baud: int
+    timeout: float = 0.02
+    retries: int = 2
+
+
+@dataclass(frozen=True)
+class ServoSpec:
+    """The servo that drives one DoF.
+
+    Attributes:
+        dof: the DoF name it drives.
+        bus: bus name.
+        id: servo ID on that bus.
+        model: servo model facts.
+        mapping: joint value <-> ticks (zero [ticks], direction, ratio).
+    """
+
+    dof: str
+    bus: str
+    id: int
+    model: ServoModel
+    mapping: JointMapping
+
+
+@dataclass(frozen=True)
+class SafetySpec:
+    """Per-DoF motion limits and the start/exit behaviour, SI units.
+
+    Attributes:
+        max_velocity: DoF name -> slew limit on commanded goals [rad/s or m/s].
+        max_acceleration: DoF name -> acceleration limit on commanded goals [rad/s^2 or m/s^2].
+        startup_duration: minimum time to ramp from present positions to the first goal [s].
+        exit_pose: pose name to ramp to on exit, or ``None`` to stay where it is.
+        exit_torque: ``off`` (go limp) or ``hold`` (keep torque on) after the exit ramp.
+        watchdog: Dynamixel Bus Watchdog time [s] armed where the model has one (0 = off).
+    """
+
+    max_velocity: dict[str, float]
+    max_acceleration: dict[str, float]
+    startup_duration: float = 1.0
+    exit_pose: str | None = None
+    exit_torque: str = "off"
+    watchdog: float = 0.5
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A loaded, validated rig.
+
+    Attributes:
+        name: rig name.
+        path: file it was loaded from.
+        skeleton: the kinematic model.
+        buses: bus name -> BusSpec.
+        servos: DoF name -> ServoSpec (only servo-driven DoFs appear).
+        poses: pose name -> {DoF name: value [rad or m]} (partial poses allowed: other DoFs neutral).
+        rest_pose: the pose IK's null space pulls toward (name), or ``None`` for neutral.
+        safety: motion limits and start/exit behaviour.
+    """
+
+    name: str
+    path: Path
+    skeleton: Skeleton
+    buses: dict[str, BusSpec]
+    servos: dict[str, ServoSpec]
+    poses: dict[str, dict[str, float]]
+    rest_pose: str | None
+    safety: SafetySpec
+    extra: dict = field(default_factory=dict)
+
+    def pose(self, name: str) -> np.ndarray:
+        """The named pose as a full state vector q (order ``skeleton.dof_names``) [rad or m]."""
+        if name not in self.poses:
+            raise UnknownNameError("pose", name, self.poses)
+        q = self.skeleton.neutral()
+        index = {n: i for i, n in enumerate(self.skeleton.dof_names)}
+        for dof, value in self.poses[name].items():
+            q[index[dof]] = value
+        return q
+
+    def rest(self) -> np.ndarray:
+        """The rest pose q [rad or m] (neutral if the rig names none)."""
+        return self.pose(self.rest_pose) if self.rest_pose else self.skeleton.neutral()
+
+    def servos_on(self, bus: str) -> list[ServoSpec]:
+        """The servos of one bus, in ID order."""
+        if bus not in self.buses:
+            raise UnknownNameError("bus", bus, self.buses)
+        return sorted((s for s in self.servos.values() if s.bus == bus), key=lambda s: s.id)

@@ -1,0 +1,66 @@
+"""Servo model facts, loaded from ``models.yaml`` beside this file."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+
+import yaml
+
+from puppet.errors import UnknownNameError
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """Facts about one servo model.
+
+    Attributes:
+        name: catalogue name (``XL430-W250``).
+        family: ``dynamixel`` or ``feetech``.
+        protocol: 1 or 2 (Dynamixel), ``sts`` (little-endian) or ``scs`` (big-endian) (Feetech).
+        model_number: what the servo reports on ping / model-number read.
+        position: (min, max) goal range in position mode [ticks].
+        span_deg: angle covered by ``position`` [deg].
+        velocity_unit, acceleration_unit: SI size of one register unit [rad/s], [rad/s^2] (None: none).
+        fast_sync_read, bus_watchdog: whether the model has these features.
+    """
+
+    name: str
+    family: str
+    protocol: int | str
+    model_number: int
+    position: tuple[int, int]
+    span_deg: float
+    velocity_unit: float
+    acceleration_unit: float | None
+    fast_sync_read: bool
+    bus_watchdog: bool
+
+    @property
+    def ticks_per_rad(self) -> float:
+        """Encoder ticks per radian of output shaft."""
+        return (self.position[1] - self.position[0] + 1) / math.radians(self.span_deg)
+
+    @property
+    def center(self) -> int:
+        """Tick at the middle of the range (2048 on a 4096-tick servo)."""
+        return (self.position[0] + self.position[1] + 1) // 2
+
+
+def _load() -> dict[str, ServoModel]:
+    text = resources.files("puppet.servos").joinpath("models.yaml").read_text()
+    out = {}
+    for name, d in yaml.safe_load(text).items():
+        out[name] = ServoModel(name=name, position=tuple(d.pop("position")), **d)
+    return out
+
+
+MODELS: dict[str, ServoModel] = _load()
+
+
+def get_model(name: str) -> ServoModel:
+    """Look a model up by catalogue name; raises ``UnknownNameError`` listing the valid ones."""
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise UnknownNameError("servo model", name, MODELS) from None

@@ -1,0 +1,73 @@
+# Per-model facts the host side needs (sources: ../shared/PROTOCOLS.md sections 3 and 4).
+# position: the goal range in position mode [ticks]; span_deg: the angle those ticks cover.
+# velocity_unit / acceleration_unit: SI value of one register unit (rad/s, rad/s^2).
+XL330-M288:
+  family: dynamixel
+  protocol: 2
+  model_number: 1200
+  position: [0, 4095]
+  span_deg: 360
+  velocity_unit: 0.023980823     # 0.229 rev/min
+  acceleration_unit: 0.374529    # 214.577 rev/min^2
+  fast_sync_read: true
+  bus_watchdog: true
+XL430-W250:
+  family: dynamixel
+  protocol: 2
+  model_number: 1060
+  position: [0, 4095]
+  span_deg: 360
+  velocity_unit: 0.023980823
+  acceleration_unit: 0.374529
+  fast_sync_read: true
+  bus_watchdog: true
+XM430-W350:
+  family: dynamixel
+  protocol: 2
+  model_number: 1020
+  position: [0, 4095]
+  span_deg: 360
+  velocity_unit: 0.023980823
+  acceleration_unit: 0.374529
+  fast_sync_read: true
+  bus_watchdog: true
+MX-28:
+  family: dynamixel
+  protocol: 2
+  model_number: 30
+  position: [0, 4095]
+  span_deg: 360
+  velocity_unit: 0.023980823
+  acceleration_unit: 0.374529
+  fast_sync_read: false
+  bus_watchdog: true
+AX-12A:
+  family: dynamixel
+  protocol: 1
+  model_number: 12
+  position: [0, 1023]
+  span_deg: 300
+  velocity_unit: 0.011623892     # 0.111 rev/min
+  acceleration_unit: null
+  fast_sync_read: false
+  bus_watchdog: false
+STS3215:
+  family: feetech
+  protocol: sts                  # little-endian, sign-magnitude
+  model_number: 777
+  position: [0, 4095]
+  span_deg: 360
+  velocity_unit: 0.0015339808    # 1 step/s = 2*pi/4096 rad/s
+  acceleration_unit: 0.15339808  # 100 step/s^2
+  fast_sync_read: false
+  bus_watchdog: false
+SCS0009:
+  family: feetech
+  protocol: scs                  # big-endian
+  model_number: 1284
+  position: [0, 1023]
+  span_deg: 300
+  velocity_unit: 0.0051132692    # 1 step/s = (300 deg / 1024) per s
+  acceleration_unit: null
+  fast_sync_read: false
+  bus_watchdog: false
