@@ -1,0 +1,123 @@
+"""Read a URDF robot as a rig: revolute, continuous, prismatic, fixed (and floating) joints.
+
+Every URDF joint becomes a puppet joint of the same name (its frame is the child link's frame), the root
+link becomes the fixed root joint, and every other link becomes an effector frame of that name. URDF
+units are already SI (metres, radians). A URDF carries no servo mapping: the rig has no buses.
+"""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from puppet.errors import RigError
+from puppet.kinematics.model import Dof, Effector, Joint
+from puppet.kinematics.skeleton import Skeleton
+from puppet.kinematics.transforms import rpy_to_matrix
+from puppet.rig.model import Rig, SafetySpec
+from puppet.rig.yaml_rig import DEFAULT_DOFS, DEFAULT_SAFETY
+
+URDF_TYPES = ["revolute", "continuous", "prismatic", "fixed", "floating"]
+
+
+def _floats(el: ET.Element | None, attr: str, default: str, path: Path, key: str, n: int = 3) -> np.ndarray:
+    text = default if el is None else el.get(attr, default)
+    try:
+        values = [float(x) for x in text.split()]
+    except ValueError:
+        raise RigError(str(path), key, f"expected {n} numbers, got {text!r}") from None
+    if len(values) != n or not np.all(np.isfinite(values)):
+        raise RigError(str(path), key, f"expected {n} finite numbers, got {text!r}")
+    return np.array(values)
+
+
+def load_urdf_rig(path: Path) -> Rig:
+    """Load a URDF file as a ``Rig`` (no servos); see the module docstring for the mapping."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise RigError(str(path), "", f"XML error: {exc}") from None
+    if root.tag != "robot":
+        raise RigError(str(path), root.tag, "the root element of a URDF must be <robot>")
+    links = [link.get("name") for link in root.findall("link")]
+    if not links:
+        raise RigError(str(path), "robot", "no <link> elements")
+    child_of: dict[str, str] = {}
+    joints: list[Joint] = []
+    vmax: dict[str, float] = {}
+    for el in root.findall("joint"):
+        name = el.get("name")
+        key = f"joint[{name}]"
+        jtype = el.get("type")
+        if jtype not in URDF_TYPES:
+            raise RigError(str(path), f"{key}.type", f"unsupported joint type {jtype!r}", URDF_TYPES)
+        parent_el, child_el = el.find("parent"), el.find("child")
+        if parent_el is None or child_el is None:
+            raise RigError(str(path), key, "needs <parent link=...> and <child link=...>")
+        parent, child = parent_el.get("link"), child_el.get("link")
+        for what, link in (("parent", parent), ("child", child)):
+            if link not in links:
+                raise RigError(str(path), f"{key}.{what}", f"unknown link {link!r}", links)
+        if child in child_of:
+            raise RigError(str(path), f"{key}.child", f"link {child!r} is already the child of joint "
+                           f"{child_of[child]!r}")
+        child_of[child] = name
+        origin = el.find("origin")
+        xyz = _floats(origin, "xyz", "0 0 0", path, f"{key}.origin.xyz")
+        rpy = _floats(origin, "rpy", "0 0 0", path, f"{key}.origin.rpy")
+        axis = _floats(el.find("axis"), "xyz", "1 0 0", path, f"{key}.axis.xyz")
+        if jtype in ("revolute", "continuous", "prismatic"):
+            norm = np.linalg.norm(axis)
+            if norm < 1e-9:
+                raise RigError(str(path), f"{key}.axis.xyz", "axis is the zero vector")
+            lo, hi = -np.inf, np.inf
+            limit = el.find("limit")
+            if jtype != "continuous":
+                if limit is None:
+                    raise RigError(str(path), f"{key}.limit", f"a {jtype} joint needs <limit lower upper>")
+                lo = float(limit.get("lower", "0"))
+                hi = float(limit.get("upper", "0"))
+                if lo > hi:
+                    raise RigError(str(path), f"{key}.limit", f"lower {lo} > upper {hi}")
+            if limit is not None and limit.get("velocity") and float(limit.get("velocity")) > 0:
+                vmax[name] = float(limit.get("velocity"))
+            kind = "translation" if jtype == "prismatic" else "rotation"
+            dofs = (Dof(name=name, kind=kind, axis=axis / norm, lower=lo, upper=hi),)
+            ptype = "prismatic" if jtype == "prismatic" else "revolute"
+        elif jtype == "floating":
+            dofs = tuple(Dof(name=f"{name}.{n}", kind="translation" if n[0] == "t" else "rotation",
+                             axis=np.array(a, float)) for n, a in DEFAULT_DOFS["free"])
+            ptype = "free"
+        else:
+            dofs, ptype = (), "fixed"
+        joints.append(Joint(name=name, parent=parent, type=ptype, offset=xyz,
+                            rotation=rpy_to_matrix(*rpy), dofs=dofs))
+    roots = [link for link in links if link not in child_of]
+    if len(roots) != 1:
+        raise RigError(str(path), "robot", f"expected exactly one root link, found {roots}")
+    root_link = roots[0]
+    frame_of = {link: child_of.get(link, root_link) for link in links}
+    joint_names = {j.name for j in joints}
+    if root_link in joint_names:
+        raise RigError(str(path), f"link[{root_link}]", "the root link has the name of a joint")
+    tree = [Joint(name=root_link, parent=None, type="fixed")]
+    tree += [Joint(name=j.name, parent=frame_of[j.parent], type=j.type, offset=j.offset, rotation=j.rotation,
+                   dofs=j.dofs) for j in joints]
+    effectors = []
+    for link in links:
+        if link == root_link or link == child_of[link]:
+            continue
+        if link in joint_names:
+            raise RigError(str(path), f"link[{link}]", "link name equals the name of another joint")
+        effectors.append(Effector(name=link, joint=child_of[link]))
+    skeleton = Skeleton(tree, effectors)
+    kinds = {d.name: d.kind for d in skeleton.dofs}
+    safety = SafetySpec(
+        max_velocity={n: vmax.get(n, np.radians(DEFAULT_SAFETY[k][0]) if k == "rotation" else DEFAULT_SAFETY[k][0])
+                      for n, k in kinds.items()},
+        max_acceleration={n: np.radians(DEFAULT_SAFETY[k][1]) if k == "rotation" else DEFAULT_SAFETY[k][1]
+                          for n, k in kinds.items()},
+    )
+    return Rig(name=root.get("name", path.stem), path=path, skeleton=skeleton, buses={}, servos={}, poses={},
+               rest_pose=None, safety=safety)
