@@ -11,11 +11,13 @@ from puppet.kinematics.model import JOINT_TYPES, Dof, Effector, Joint
 from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import quat_to_matrix, rpy_to_matrix
 from puppet.rig.fields import Fields
+from puppet.rig.yaml_io import LineDict, line_of
 from puppet.rig.model import BusSpec, Rig, SafetySpec, ServoSpec
 from puppet.servos.models import MODELS, ServoModel
 from puppet.servos.units import JointMapping
 
-TOP_KEYS = ["name", "description", "buses", "joints", "effectors", "poses", "ik", "safety"]
+TOP_KEYS = ["name", "description", "buses", "joints", "urdf", "servos", "limits", "effectors", "poses", "ik",
+            "safety"]
 JOINT_KEYS = ["parent", "type", "offset", "orientation", "axis", "limits", "servo", "max_velocity",
               "max_acceleration", "dofs", "description"]
 DOF_KEYS = ["name", "axis", "limits", "servo", "max_velocity", "max_acceleration"]
@@ -50,21 +52,30 @@ def build_rig(doc: Any, path: Path, calibration: dict[str, dict] | None = None) 
     ``zero``/``direction`` per DoF name."""
     f = Fields(str(path))
     doc = f.mapping(doc, "", TOP_KEYS)
-    if "joints" not in doc:
-        raise f.fail("joints", "missing: a rig needs at least one joint")
     buses = _buses(f, doc.get("buses"))
-    joints_doc = f.mapping(doc["joints"], "joints", container=doc, item="joints")
-    if not joints_doc:
-        raise f.fail("joints", "empty: a rig needs at least one joint", container=doc, item="joints")
-
-    parsed = [_joint(f, str(name), spec, joints_doc) for name, spec in joints_doc.items()]
-    _check_tree(f, parsed, joints_doc)
-    joints = [j for j, _ in parsed]
-    dof_docs = {dof_name: extra for _, extras in parsed for dof_name, extra in extras.items()}
+    if "urdf" in doc:
+        joints, urdf_effectors, dof_docs = _urdf_skeleton(f, doc, path)
+        joint_names = {j.name: None for j in joints}
+    else:
+        for key in ("servos", "limits"):
+            if key in doc:
+                raise f.fail(key, "only used with `urdf:` (in a joints rig, put it on the joint)",
+                             container=doc, item=key)
+        if "joints" not in doc:
+            raise f.fail("joints", "missing: a rig needs at least one joint (or `urdf: FILE`)")
+        joints_doc = f.mapping(doc["joints"], "joints", container=doc, item="joints")
+        if not joints_doc:
+            raise f.fail("joints", "empty: a rig needs at least one joint", container=doc, item="joints")
+        parsed = [_joint(f, str(name), spec, joints_doc) for name, spec in joints_doc.items()]
+        _check_tree(f, parsed, joints_doc)
+        joints = [j for j, _ in parsed]
+        dof_docs = {dof_name: extra for _, extras in parsed for dof_name, extra in extras.items()}
+        joint_names, urdf_effectors = joints_doc, []
 
     servos = _servos(f, joints, dof_docs, buses, calibration or {})
     joints = _apply_servo_ranges(f, joints, servos, dof_docs)
-    effectors = _effectors(f, doc.get("effectors"), joints_doc, doc)
+    effectors = urdf_effectors + _effectors(f, doc.get("effectors"), joint_names, doc,
+                                            {e.name for e in urdf_effectors})
     skeleton = Skeleton(joints, effectors)
     kinds = {d.name: d.kind for d in skeleton.dofs}
     poses = _poses(f, doc.get("poses"), skeleton, doc)
@@ -79,6 +90,40 @@ def build_rig(doc: Any, path: Path, calibration: dict[str, dict] | None = None) 
     name = doc.get("name", path.stem)
     return Rig(name=str(name), path=path, skeleton=skeleton, buses=buses, servos=servos, poses=poses,
                rest_pose=rest_pose, safety=safety)
+
+
+def _urdf_skeleton(f: Fields, doc: dict, path: Path) -> tuple[list[Joint], list[Effector], dict]:
+    """The joints and link effectors of the URDF a YAML rig names, with its ``servos``/``limits`` sections."""
+    from puppet.rig.urdf import load_urdf_rig
+
+    for key in ("joints",):
+        if key in doc:
+            raise f.fail(key, "give either `joints` or `urdf`, not both", container=doc, item=key)
+    urdf_path = path.parent / f.string(doc["urdf"], "urdf", doc, "urdf")
+    if not urdf_path.is_file():
+        raise f.fail("urdf", f"no such file {str(urdf_path)!r}", container=doc, item="urdf")
+    base = load_urdf_rig(urdf_path).skeleton
+    names = base.dof_names
+    servos_doc = f.mapping(doc.get("servos"), "servos", names, container=doc, item="servos")
+    limits_doc = f.mapping(doc.get("limits"), "limits", names, container=doc, item="limits")
+    joints, extras = [], {}
+    for j in base.joints:
+        dofs = []
+        for d in j.dofs:
+            spec = LineDict()
+            spec.line, spec.key_lines = getattr(servos_doc, "line", None), {}
+            if d.name in servos_doc:
+                spec["servo"] = servos_doc[d.name]
+                spec.key_lines["servo"] = line_of(servos_doc, d.name)
+            lo, hi = d.lower, d.upper
+            if d.name in limits_doc:
+                lo, hi = _limits(f, limits_doc[d.name], f"limits.{d.name}", d.kind, limits_doc, d.name)
+            dofs.append(Dof(name=d.name, kind=d.kind, axis=d.axis, lower=lo, upper=hi))
+            extras[d.name] = {"spec": spec, "key": f"servos.{d.name}", "kind": d.kind,
+                              "servo_key": f"servos.{d.name}", "limits_key": f"limits.{d.name}"}
+        joints.append(Joint(name=j.name, parent=j.parent, type=j.type, offset=j.offset, rotation=j.rotation,
+                            dofs=tuple(dofs)))
+    return joints, list(base.effectors), extras
 
 
 def _pose_vector(skeleton: Skeleton, pose: dict[str, float]) -> np.ndarray:
@@ -232,7 +277,8 @@ def _joint(f: Fields, name: str, spec: Any, joints_doc: dict) -> tuple[Joint, di
         axis = f.unit_axis(d["axis"], f"{dkey}.axis", d, "axis")
         lo, hi = _limits(f, d.get("limits"), f"{dkey}.limits", kind, d, "limits")
         dofs.append(Dof(name=dof_name, kind=kind, axis=axis, lower=lo, upper=hi))
-        extras[dof_name] = {"spec": d, "key": dkey, "kind": kind}
+        extras[dof_name] = {"spec": d, "key": dkey, "kind": kind, "servo_key": f"{dkey}.servo",
+                            "limits_key": f"{dkey}.limits"}
     names = [x.name for x in dofs]
     if len(set(names)) != len(names):
         raise f.fail(f"{key}.dofs", f"duplicate DoF names {names}", container=spec, item="dofs")
@@ -282,7 +328,7 @@ def _servos(f: Fields, joints: list[Joint], dof_docs: dict, buses: dict[str, Bus
         d, dkey = extra["spec"], extra["key"]
         if "servo" not in d:
             continue
-        key = f"{dkey}.servo"
+        key = extra["servo_key"]
         s = f.mapping(d["servo"], key, SERVO_KEYS, container=d, item="servo")
         for required in ("bus", "id", "model"):
             if required not in s:
@@ -349,7 +395,7 @@ def _apply_servo_ranges(f: Fields, joints: list[Joint], servos: dict[str, ServoS
             lo_r, hi_r = s.mapping.joint_range()
             unit = _unit(d.kind)
             u = "deg" if d.kind == "rotation" else "m"
-            key = f"{dof_docs[d.name]['key']}.limits"
+            key = dof_docs[d.name]["limits_key"]
             spec = dof_docs[d.name]["spec"]
             for value, side in ((d.lower, "min"), (d.upper, "max")):
                 if math.isfinite(value) and not (lo_r - 1e-9 <= value <= hi_r + 1e-9):
@@ -367,14 +413,14 @@ def _apply_servo_ranges(f: Fields, joints: list[Joint], servos: dict[str, ServoS
     return out
 
 
-def _effectors(f: Fields, doc: Any, joints_doc: dict, top: dict) -> list[Effector]:
+def _effectors(f: Fields, doc: Any, joints_doc: dict, top: dict, taken: set[str] = frozenset()) -> list[Effector]:
     doc = f.mapping(doc, "effectors", container=top, item="effectors")
     out = []
     for name, spec in doc.items():
         key = f"effectors.{name}"
         spec = f.mapping(spec, key, ["joint", "offset", "orientation"], container=doc, item=name)
-        if str(name) in joints_doc:
-            raise f.fail(key, f"name {name!r} is already a joint (frame names must be unique)",
+        if str(name) in joints_doc or str(name) in taken:
+            raise f.fail(key, f"name {name!r} is already a joint or URDF link (frame names must be unique)",
                          container=doc, item=name)
         if "joint" not in spec:
             raise f.fail(f"{key}.joint", "missing", joints_doc, container=spec)

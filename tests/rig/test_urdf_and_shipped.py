@@ -118,3 +118,33 @@ def test_cli_bad_target_is_a_clean_error():
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "expected 3 numbers (x,y,z) or 7 (x,y,z,qw,qx,qy,qz), got 2" in proc.stderr
+
+
+def test_yaml_rig_on_a_urdf_skeleton_adds_servos_and_limits():
+    rig = puppet.load_rig(DATA / "arm_servos.yaml")
+    base = puppet.load_rig(DATA / "arm.urdf")
+    assert rig.skeleton.dof_names == base.skeleton.dof_names
+    assert set(rig.servos) == {"pan", "lift", "roll"} and rig.servos["lift"].mapping.direction == -1
+    i = rig.skeleton.index("roll")
+    assert rig.skeleton.lower[i] == pytest.approx(np.radians(-150))
+    assert rig.rest_pose == "rest" and rig.pose("rest")[rig.skeleton.index("lift")] == pytest.approx(np.radians(20))
+    q = np.array([0.3, -0.2, 0.5, 0.05])
+    np.testing.assert_allclose(rig.skeleton.fk(q)["tool"], base.skeleton.fk(q)["tool"], atol=1e-12)
+    assert "pointer" in rig.skeleton.fk(q)
+
+
+def test_yaml_rig_on_a_urdf_errors(tmp_path):
+    (tmp_path / "arm.urdf").write_text((DATA / "arm.urdf").read_text())
+    rig = tmp_path / "r.yaml"
+    rig.write_text("urdf: arm.urdf\nbuses: {main: {driver: dynamixel}}\nservos:\n  pann: {bus: main, id: 1, "
+                   "model: XL430-W250}\n")
+    with pytest.raises(RigError, match=r"r.yaml:4: servos.pann: unknown key \(valid choices: pan, lift, roll, "
+                                       r"slide\)"):
+        puppet.load_rig(rig)
+    rig.write_text("urdf: arm.urdf\nbuses: {main: {driver: dynamixel}}\nservos:\n  pan: {bus: main, id: 1, "
+                   "model: XL430-W250}\nlimits: {pan: [-190, 0]}\n")
+    with pytest.raises(RigError, match=r"limits.pan: min -190 deg maps to tick"):
+        puppet.load_rig(rig)
+    rig.write_text("urdf: nothere.urdf\n")
+    with pytest.raises(RigError, match=r"r.yaml:1: urdf: no such file"):
+        puppet.load_rig(rig)
