@@ -23,6 +23,8 @@ class ServoModel:
         span_deg: angle covered by ``position`` [deg].
         velocity_unit, acceleration_unit: SI size of one register unit [rad/s], [rad/s^2] (None: none).
         fast_sync_read, bus_watchdog: whether the model has these features.
+        table: name of its control table in ``tables.yaml`` (see ``control_table``).
+        sync_read, bulk_read: whether the model answers Sync Read / Bulk Read.
     """
 
     name: str
@@ -35,11 +37,24 @@ class ServoModel:
     acceleration_unit: float | None
     fast_sync_read: bool
     bus_watchdog: bool
+    table: str = ""
+    sync_read: bool = False
+    bulk_read: bool = False
 
     @property
     def ticks_per_rad(self) -> float:
         """Encoder ticks per radian of output shaft."""
         return (self.position[1] - self.position[0] + 1) / math.radians(self.span_deg)
+
+    @property
+    def resolution(self) -> int:
+        """Number of encoder ticks in the position range (4096 or 1024)."""
+        return self.position[1] - self.position[0] + 1
+
+    @property
+    def full_turn(self) -> bool:
+        """Whether the position range covers a whole turn (then 0 and max are neighbours: the seam)."""
+        return abs(self.span_deg - 360.0) < 1e-9
 
     @property
     def center(self) -> int:

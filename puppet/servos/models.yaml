@@ -1,6 +1,7 @@
 # Per-model facts the host side needs (sources: ../shared/PROTOCOLS.md sections 3 and 4).
 # position: the goal range in position mode [ticks]; span_deg: the angle those ticks cover.
 # velocity_unit / acceleration_unit: SI value of one register unit (rad/s, rad/s^2).
+# table: the control table in tables.yaml; sync_read / bulk_read: whether the model has these instructions.
 XL330-M288:
   family: dynamixel
   protocol: 2
@@ -11,6 +12,9 @@ XL330-M288:
   acceleration_unit: 0.374529    # 214.577 rev/min^2
   fast_sync_read: true
   bus_watchdog: true
+  table: dxl_x
+  sync_read: true
+  bulk_read: true
 XL430-W250:
   family: dynamixel
   protocol: 2
@@ -21,6 +25,9 @@ XL430-W250:
   acceleration_unit: 0.374529
   fast_sync_read: true
   bus_watchdog: true
+  table: dxl_x
+  sync_read: true
+  bulk_read: true
 XM430-W350:
   family: dynamixel
   protocol: 2
@@ -31,6 +38,9 @@ XM430-W350:
   acceleration_unit: 0.374529
   fast_sync_read: true
   bus_watchdog: true
+  table: dxl_x
+  sync_read: true
+  bulk_read: true
 MX-28:
   family: dynamixel
   protocol: 2
@@ -41,6 +51,9 @@ MX-28:
   acceleration_unit: 0.374529
   fast_sync_read: false
   bus_watchdog: true
+  table: mx28_2
+  sync_read: true
+  bulk_read: true
 AX-12A:
   family: dynamixel
   protocol: 1
@@ -51,6 +64,9 @@ AX-12A:
   acceleration_unit: null
   fast_sync_read: false
   bus_watchdog: false
+  table: ax
+  sync_read: false
+  bulk_read: false
 STS3215:
   family: feetech
   protocol: sts                  # little-endian, sign-magnitude
@@ -61,6 +77,9 @@ STS3215:
   acceleration_unit: 0.15339808  # 100 step/s^2
   fast_sync_read: false
   bus_watchdog: false
+  table: sts
+  sync_read: true
+  bulk_read: false
 SCS0009:
   family: feetech
   protocol: scs                  # big-endian
@@ -71,3 +90,6 @@ SCS0009:
   acceleration_unit: null
   fast_sync_read: false
   bus_watchdog: false
+  table: scs
+  sync_read: false
+  bulk_read: false

@@ -1,0 +1,420 @@
+"""SimBus: many simulated servos on one half-duplex line, with timing, faults and a traffic log."""
+from __future__ import annotations
+
+import itertools
+import json
+import random
+import threading
+import time
+import weakref
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from firmware_sim.engines.base import Txn
+from firmware_sim.engines.dxl1 import Dxl1Engine
+from firmware_sim.engines.dxl2 import Dxl2Engine
+from firmware_sim.engines.feetech import FeetechEngine
+from firmware_sim.errors import SimClosedError, SimConfigError, SimError
+from firmware_sim.memory import decode
+from firmware_sim.servo import SimServo
+from firmware_sim.servo_ax import AxServo
+from firmware_sim.servo_dxl2 import DxlServo
+from firmware_sim.servo_feetech import FeetechServo
+from firmware_sim.tables import MODELS, get_model
+from firmware_sim.wire import RxQueue, latency_chunks, merge_collisions
+
+TIMINGS = ("instant", "realistic")
+FAULT_KINDS = ("drop", "corrupt", "delay", "silent", "overload", "overheat", "voltage", "brownout", "noise")
+_SERVO_CLASS = {"dynamixel2": DxlServo, "dynamixel1": AxServo, "feetech": FeetechServo}
+_ENGINE = {"dynamixel2": Dxl2Engine, "dynamixel1": Dxl1Engine, "feetech": FeetechEngine}
+_MAX_ID = {"dynamixel2": 252, "dynamixel1": 253, "feetech": 253}
+
+_REGISTRY: "weakref.WeakValueDictionary[str, SimBus]" = weakref.WeakValueDictionary()
+_COUNTER = itertools.count(1)
+
+
+def lookup(url: str) -> "SimBus":
+    """The open bus behind ``sim://bus-N``; SimError lists the open ones."""
+    name = url.split("://", 1)[-1].split("?", 1)[0].strip("/")
+    bus = _REGISTRY.get(name)
+    if bus is None or bus.closed:
+        raise SimError(f"no open simulated bus {url!r}; open buses: "
+                       f"{', '.join('sim://' + k for k in _REGISTRY) or 'none'}")
+    return bus
+
+
+def _baud_matches(a: float, b: float) -> bool:
+    return abs(a - b) <= 0.03 * b
+
+
+class Endpoint:
+    """One host connection (in-process port, pty or TCP client) on the bus."""
+
+    def __init__(self, bus: "SimBus", notify: Callable[[], None] | None, batch: bool = False) -> None:
+        self.bus = bus
+        self.rx = RxQueue(notify)
+        self.batch = batch        # hand over a transaction's replies together, once its last byte is out
+
+
+class SimBus:
+    """A simulated servo bus. See firmware_sim/API.md for the full contract.
+
+    Args:
+        servos: ``(model, id)`` or ``(model, id, {register: raw value})`` entries, one family.
+        baud: line baud rate [bit/s], written into every servo's baud_rate register.
+        timing: "instant" (replies readable as soon as the instruction is written) or "realistic"
+            (Return Delay Time plus 10 bits a byte on the wire).
+        latency_timer: USB adapter latency timer [s] (realistic timing only).
+        log: path of a JSON-lines traffic log (one record per instruction packet received).
+        clock: monotonic clock [s]; default ``time.monotonic``.
+        byte_timeout: inter-byte gap [s] after which a partial packet is dropped (None: never).
+        seed: seed of the noise generator.
+    """
+
+    def __init__(self, servos: Sequence[tuple], baud: int = 1_000_000, timing: str = "instant",
+                 latency_timer: float = 0.0, log: str | None = None,
+                 clock: Callable[[], float] | None = None, byte_timeout: float | None = 0.0015,
+                 seed: int = 0) -> None:
+        if timing not in TIMINGS:
+            raise SimConfigError(f"timing {timing!r} is not one of: {', '.join(TIMINGS)}")
+        if latency_timer < 0:
+            raise SimConfigError(f"latency_timer must be >= 0 s, got {latency_timer}")
+        if not servos:
+            raise SimConfigError("a bus needs at least one servo, e.g. [('XL430-W250', 1)]")
+        self._lock = threading.RLock()
+        self._cond = threading.Condition(self._lock)
+        self._clock = clock or time.monotonic
+        self._real_clock = clock is None
+        self._warp = 0.0
+        self.timing = timing
+        self.latency_timer = float(latency_timer)
+        self.baud = int(baud)
+        self.closed = False
+        self._rng = random.Random(seed)
+        self._t_start = self.now()
+        self._line_free = self._t_start
+        specs = []
+        for entry in servos:
+            if not isinstance(entry, (tuple, list)) or len(entry) not in (2, 3):
+                raise SimConfigError(f"servo entry {entry!r} must be (model, id) or (model, id, {{register: value}})")
+            specs.append((get_model(str(entry[0])), int(entry[1]), dict(entry[2]) if len(entry) == 3 else {}))
+        families = {spec.family for spec, _, _ in specs}
+        if len(families) > 1:
+            raise SimConfigError(f"one protocol family per bus, got {', '.join(sorted(families))}: "
+                                 + "; ".join(f"{n}: {m.family}" for n, m in MODELS.items()))
+        self.family = families.pop()
+        self.servos: list[SimServo] = []
+        for spec, sid, overrides in specs:
+            if not 0 <= sid <= _MAX_ID[self.family]:
+                raise SimConfigError(f"servo id {sid} out of range 0..{_MAX_ID[self.family]} for {spec.name}")
+            code = self._baud_code(spec, self.baud)
+            overrides = {"baud_rate": code, **overrides}
+            cls = _SERVO_CLASS[self.family]
+            self.servos.append(cls(spec, sid, self._lock, self.now, overrides))
+        self._engine = _ENGINE[self.family](self, byte_timeout)
+        self._endpoints: list[Endpoint] = []
+        self._faults: list[dict[str, Any]] = []
+        self._servo_noise: list[int] = []
+        self.log_records: list[dict[str, Any]] = []
+        self._log_file = open(log, "w", encoding="utf-8", buffering=1) if log else None
+        self.name = f"bus-{next(_COUNTER)}"
+        self.url = f"sim://{self.name}"
+        _REGISTRY[self.name] = self
+
+    @staticmethod
+    def _baud_code(spec, baud: int) -> int:
+        if spec.family == "dynamixel1":
+            code = int(round(2_000_000 / baud - 1))
+            if 0 <= code <= 254 and _baud_matches(2_000_000 / (code + 1), baud):
+                return code
+            raise SimConfigError(f"{spec.name} cannot run at {baud} baud (bps = 2000000/(value+1), "
+                                 "e.g. 1000000, 500000, 57600)")
+        for code, rate in spec["baud_table"].items():
+            if rate == baud:
+                return code
+        raise SimConfigError(f"{spec.name} cannot run at {baud} baud; choose one of: "
+                             f"{', '.join(str(r) for r in spec['baud_table'].values())}")
+
+    # ------------------------------------------------------------------ time
+    def now(self) -> float:
+        """Bus time [s]: the clock plus any warp from ``step(dt)``."""
+        return self._clock() + self._warp
+
+    def step(self, dt: float | None = None) -> None:
+        """Advance physics to bus time now; with ``dt`` [s], first warp the bus clock forward by dt."""
+        with self._lock:
+            if dt is not None:
+                if dt < 0:
+                    raise SimError("step(dt): dt must be >= 0 s")
+                self._warp += dt
+            t = self.now()
+            for s in self.servos:
+                s.sync(t)
+            self._cond.notify_all()
+
+    # ------------------------------------------------------------------ servos
+    def servo(self, servo_id: int) -> SimServo:
+        """The (first) servo whose ID register is ``servo_id``."""
+        for s in self.servos:
+            if s.id == servo_id:
+                return s
+        raise SimError(f"no servo with id {servo_id} on {self.url}; ids: "
+                       f"{', '.join(str(s.id) for s in self.servos)}")
+
+    def listeners(self, host_baud: int | None) -> list[SimServo]:
+        """Servos that hear the host: not silent, and at the host's baud rate (None: any)."""
+        return [s for s in self.servos
+                if not s.silent and (host_baud is None or _baud_matches(s.host_baud(), host_baud))]
+
+    def register_name(self, servo_id: int | None, addr: int) -> str | None:
+        """Name of the register starting at ``addr`` for the servo ``servo_id`` (log helper)."""
+        s = self._first(servo_id)
+        reg = s.table.by_addr.get(addr) if s is not None else None
+        return reg.name if reg is not None else None
+
+    def decode_value(self, servo_id: int, addr: int, data: bytes) -> int | str:
+        """Decoded value when ``data`` is exactly one register, else hex (log helper)."""
+        s = self._first(servo_id)
+        if s is not None:
+            reg = s.table.by_addr.get(addr)
+            if reg is not None and reg.size == len(data):
+                return decode(reg, bytes(data), s.big_endian)
+        return bytes(data).hex()
+
+    def _first(self, servo_id: int | None) -> SimServo | None:
+        for s in self.servos:
+            if s.id == servo_id:
+                return s
+        return self.servos[0] if self.servos else None
+
+    # ------------------------------------------------------------------ host side
+    def attach(self, notify: Callable[[], None] | None = None, batch: bool = False) -> Endpoint:
+        """A new host endpoint; ``notify`` is called (under the bus lock) when bytes are scheduled.
+
+        ``batch``: deliver all replies to one instruction at once, when the last of their bytes has
+        left the wire (servers forwarding to a pty or socket do this, like a USB adapter handing
+        over packets); the round trip is never shorter than the wire time either way.
+        """
+        with self._lock:
+            self._check_open()
+            ep = Endpoint(self, notify, batch)
+            self._endpoints.append(ep)
+            return ep
+
+    def detach(self, ep: Endpoint) -> None:
+        """Remove a host endpoint (idempotent)."""
+        with self._lock:
+            if ep in self._endpoints:
+                self._endpoints.remove(ep)
+
+    def host_write(self, ep: Endpoint | None, data: bytes, host_baud: int | None = None) -> None:
+        """Bytes the host puts on the line (their reception starts now)."""
+        with self._lock:
+            self._check_open()
+            data = bytes(data)
+            if self._servo_noise:
+                data = bytes(self._rng.randrange(256) for _ in range(self._servo_noise.pop(0))) + data
+            t = self.now()
+            baud = host_baud or self.baud
+            if self.timing == "realistic":
+                tb = 10.0 / baud
+                start = max(t, self._line_free)
+                self._line_free = start + len(data) * tb
+                t_first = start + tb
+            else:
+                tb, t_first = 0.0, t
+            for txn in self._engine.feed(data, t_first, tb, host_baud):
+                self._finish(txn, baud)
+            self._cond.notify_all()
+
+    def next_delivery(self, ep: Endpoint) -> float | None:
+        """Bus time [s] when ``ep``'s next bytes become readable (None: nothing scheduled)."""
+        with self._lock:
+            return ep.rx.next_time()
+
+    def line_free_at(self) -> float:
+        """Bus time [s] when the host's last byte has left (realistic timing)."""
+        return self._line_free
+
+    def available(self, ep: Endpoint) -> int:
+        """Bytes ``ep`` can read now."""
+        with self._lock:
+            return ep.rx.available(self.now())
+
+    def read(self, ep: Endpoint, size: int) -> bytes:
+        """Take up to ``size`` readable bytes for ``ep`` (never blocks)."""
+        with self._lock:
+            return ep.rx.read(size, self.now())
+
+    def reset_input(self, ep: Endpoint) -> None:
+        """Discard what ``ep`` has received so far (bytes still on the wire keep coming)."""
+        with self._lock:
+            ep.rx.discard_visible(self.now())
+
+    def wait(self, ep: Endpoint, deadline: float | None) -> None:
+        """Block until ``ep`` has a byte, the real-time ``deadline`` (time.monotonic) passes, or close."""
+        with self._cond:
+            while not self.closed and ep.rx.available(self.now()) == 0:
+                wall = time.monotonic()
+                if deadline is not None and wall >= deadline:
+                    return
+                nxt = ep.rx.next_time()
+                limit = None if deadline is None else deadline - wall
+                if nxt is not None and self._real_clock:
+                    gap = max(0.0, nxt - self.now()) + 1e-5
+                    limit = gap if limit is None else min(limit, gap)
+                elif nxt is not None:
+                    limit = 0.001 if limit is None else min(limit, 0.001)   # virtual clock: poll
+                self._cond.wait(limit)
+
+    # ------------------------------------------------------------------ replies
+    def _finish(self, txn: Txn, baud: int) -> None:
+        self._log(txn.record)
+        tb = 10.0 / baud
+        cursor = txn.t
+        emissions: list[tuple[float, bytes]] = []
+        extras: list[float] = []
+        chain_broken = False
+        for slot in txn.slots:
+            slot_end = cursor
+            for k, em in enumerate(slot):
+                if em.chain and chain_broken:
+                    continue
+                sid = em.servo.id
+                if self._take("drop", sid):
+                    chain_broken = chain_broken or em.chain
+                    continue
+                data = em.data
+                if self._take("corrupt", sid):
+                    data = data[:-1] + bytes([data[-1] ^ 0x5A])
+                delay = self._take("delay", sid)
+                extra = float(delay["seconds"]) if delay else 0.0
+                noise = self._take("noise", sid)
+                if noise:
+                    data = bytes(self._rng.randrange(256) for _ in range(int(noise["nbytes"]))) + data
+                first_of_chain = not em.chain or not emissions
+                start = cursor + (em.servo.rdt() if first_of_chain else 0.0) + extra
+                emissions.append((start, data))
+                extras.append(extra)
+                slot_end = max(slot_end, start + len(data) * tb)
+            cursor = slot_end
+        for fn in txn.after:
+            fn()
+        if not emissions:
+            return
+        segments = merge_collisions(emissions, tb)
+        extra_at = {start: x for (start, _), x in zip(emissions, extras)}
+        last_start, last_data = segments[-1]
+        batch_time = last_start + len(last_data) * tb
+        if self.timing == "realistic" and self.latency_timer > 0:
+            batch_time = latency_chunks(last_start + tb, tb, len(last_data), self.latency_timer)[-1][0]
+        for ep in self._endpoints:
+            if ep.batch:
+                t_vis = txn.t + max(extras) if self.timing == "instant" else batch_time
+                ep.rx.push(t_vis, 0.0, b"".join(bytes(d) for _, d in segments))
+                continue
+            for start, data in segments:
+                if self.timing == "instant":
+                    ep.rx.push(txn.t + extra_at.get(start, 0.0), 0.0, bytes(data))
+                elif self.latency_timer > 0:
+                    for t_vis, j, n in latency_chunks(start + tb, tb, len(data), self.latency_timer):
+                        ep.rx.push(t_vis, 0.0, bytes(data[j:j + n]))
+                else:
+                    ep.rx.push(start + tb, tb, bytes(data))
+
+    # ------------------------------------------------------------------ faults
+    def inject(self, kind: str, id: int | None = None, **params: Any) -> None:  # noqa: A002
+        """Inject a fault (see API.md): drop, corrupt, delay, silent, overload, overheat, voltage,
+        brownout, noise."""
+        with self._lock:
+            self._check_open()
+            t = self.now()
+            if kind not in FAULT_KINDS:
+                raise SimConfigError(f"unknown fault {kind!r}; choose one of: {', '.join(FAULT_KINDS)}")
+            if kind in ("drop", "corrupt", "delay", "noise"):
+                count = int(params.pop("count", 1))
+                if kind == "delay" and "seconds" not in params:
+                    raise SimConfigError("inject('delay') needs seconds=...")
+                if kind == "noise":
+                    params.setdefault("nbytes", 4)
+                    if params.pop("direction", "to_host") == "to_servos":
+                        self._servo_noise += [int(params["nbytes"])] * count
+                        return
+                self._faults.append({"kind": kind, "id": id, "count": count, **params})
+                return
+            if kind == "brownout":
+                for s in self.servos:
+                    s.reboot(t)
+                for ep in self._endpoints:
+                    ep.rx.clear()
+                self._engine.framer.buf.clear()
+                self._engine.framer.times.clear()
+                return
+            if id is None:
+                raise SimConfigError(f"inject({kind!r}) needs id=...")
+            targets = [s for s in self.servos if s.id == id]
+            if not targets:
+                raise SimError(f"no servo with id {id} on {self.url}")
+            for s in targets:
+                if kind == "silent":
+                    s.silent = True
+                elif kind == "overload":
+                    s.force_overload(t)
+                elif kind == "overheat":
+                    s.force_overheat(True, t)
+                elif kind == "voltage":
+                    if "volts" not in params:
+                        raise SimConfigError("inject('voltage') needs volts=...")
+                    s.force_voltage(float(params["volts"]), t)
+
+    def _take(self, kind: str, sid: int) -> dict[str, Any] | None:
+        for f in self._faults:
+            if f["kind"] == kind and (f["id"] is None or f["id"] == sid):
+                f["count"] -= 1
+                if f["count"] <= 0:
+                    self._faults.remove(f)
+                return f
+        return None
+
+    def clear_faults(self) -> None:
+        """Cancel pending one-shot faults, un-silence servos, remove forced temperature/voltage."""
+        with self._lock:
+            t = self.now()
+            self._faults.clear()
+            self._servo_noise.clear()
+            for s in self.servos:
+                s.silent = False
+                s.force_overheat(False, t)
+                s.force_voltage(None, t)
+
+    # ------------------------------------------------------------------ log / close
+    def _log(self, rec: dict[str, Any]) -> None:
+        rec["t"] = round(rec["t"] - self._t_start, 6)
+        self.log_records.append(rec)
+        if self._log_file is not None:
+            self._log_file.write(json.dumps(rec) + "\n")
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise SimClosedError(f"{self.url} is closed")
+
+    def close(self) -> None:
+        """Close the bus (idempotent): flush the log, wake blocked readers."""
+        with self._lock:
+            if self.closed:
+                return
+            self.closed = True
+            if self._log_file is not None:
+                self._log_file.close()
+                self._log_file = None
+            self._cond.notify_all()
+            _REGISTRY.pop(self.name, None)
+
+    def __enter__(self) -> "SimBus":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"<SimBus {self.url} {self.family} {len(self.servos)} servos, {self.timing}>"

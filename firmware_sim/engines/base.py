@@ -1,0 +1,159 @@
+"""Shared pieces of the protocol engines: reply emissions, transactions, stream framers."""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from firmware_sim.codec import checksum, crc16
+
+if TYPE_CHECKING:
+    from firmware_sim.servo import SimServo
+
+
+@dataclass
+class Emission:
+    """Bytes one servo puts on the line. ``chain``: part of a Fast Sync/Bulk Read chain (a dropped
+    link cuts the rest of the chain)."""
+
+    servo: "SimServo"
+    data: bytes
+    chain: bool = False
+
+
+@dataclass
+class Txn:
+    """The outcome of one received instruction packet.
+
+    ``slots`` are sent one after the other; the emissions of one slot leave at the same time
+    (several servos with one ID: they collide). ``after`` runs once the replies are built
+    (reboot, factory reset).
+    """
+
+    t: float
+    record: dict[str, Any]
+    slots: list[list[Emission]] = field(default_factory=list)
+    after: list[Callable[[], None]] = field(default_factory=list)
+
+
+class Framer:
+    """Accumulates received bytes with their arrival times and cuts packets out of the stream.
+
+    A gap longer than ``byte_timeout`` [s] between two bytes discards a partial packet, as the
+    firmware's byte-to-byte timer does.
+    """
+
+    def __init__(self, byte_timeout: float | None) -> None:
+        self.buf = bytearray()
+        self.times: list[float] = []
+        self.byte_timeout = byte_timeout
+        self._last = -1e300
+
+    def feed(self, data: bytes, t_first: float, tb: float) -> list[tuple[bytes, float]]:
+        """Append ``data`` (byte k arrives at ``t_first + k*tb``); return ``(packet, t_end)`` list."""
+        if not data:
+            return []
+        if self.buf and self.byte_timeout is not None and t_first - self._last > self.byte_timeout:
+            self.buf.clear()
+            self.times.clear()
+        self.buf += data
+        self.times.extend(t_first + k * tb for k in range(len(data)))
+        self._last = self.times[-1]
+        out: list[tuple[bytes, float]] = []
+        while True:
+            got = self._cut()
+            if got is None:
+                break
+            out.append(got)
+        return out
+
+    def _drop(self, n: int) -> None:
+        del self.buf[:n]
+        del self.times[:n]
+
+    def _take(self, n: int) -> tuple[bytes, float]:
+        pkt = bytes(self.buf[:n])
+        t_end = self.times[n - 1]
+        self._drop(n)
+        return pkt, t_end
+
+    def _cut(self) -> tuple[bytes, float] | None:
+        raise NotImplementedError
+
+
+class P2Framer(Framer):
+    """Protocol 2.0: header ``FF FF FD 00``, LEN (2 bytes), CRC-16."""
+
+    MAX_LEN = 1024
+
+    def _cut(self) -> tuple[bytes, float] | None:
+        buf = self.buf
+        while True:
+            i = buf.find(b"\xff\xff\xfd")
+            if i < 0:
+                keep = 2 if buf.endswith(b"\xff\xff") else 1 if buf.endswith(b"\xff") else 0
+                self._drop(len(buf) - keep)
+                return None
+            if i:
+                self._drop(i)
+            if len(buf) < 4:
+                return None
+            if buf[3] != 0x00:                  # FF FF FD FD is stuffed data; anything else: garbage
+                self._drop(1)
+                continue
+            if len(buf) < 7:
+                return None
+            length = buf[5] | buf[6] << 8
+            if length < 3 or length > self.MAX_LEN:
+                self._drop(1)
+                continue
+            if len(buf) < 7 + length:
+                return None
+            return self._take(7 + length)
+
+
+class P1Framer(Framer):
+    """Protocol 1.0 / Feetech: header ``FF FF``, ID, LEN (1 byte), checksum."""
+
+    MAX_LEN = 250
+
+    def _cut(self) -> tuple[bytes, float] | None:
+        buf = self.buf
+        while True:
+            i = buf.find(b"\xff\xff")
+            if i < 0:
+                keep = 1 if buf.endswith(b"\xff") else 0
+                self._drop(len(buf) - keep)
+                return None
+            if i:
+                self._drop(i)
+            if len(buf) < 4:
+                return None
+            if buf[2] == 0xFF:                  # an extra leading FF
+                self._drop(1)
+                continue
+            length = buf[3]
+            if length < 2 or length > self.MAX_LEN:
+                self._drop(1)
+                continue
+            if len(buf) < 4 + length:
+                return None
+            return self._take(4 + length)
+
+
+def p2_crc_ok(pkt: bytes) -> bool:
+    """True when the packet's CRC matches (computed over the stuffed bytes)."""
+    return crc16(pkt[:-2]) == (pkt[-2] | pkt[-1] << 8)
+
+
+def p1_checksum_ok(pkt: bytes) -> bool:
+    """True when the Protocol 1.0 / Feetech checksum matches."""
+    return checksum(pkt[2:-1]) == pkt[-1]
+
+
+def record(t: float, protocol: str, instruction: str, ids: list[int], address: int | None = None,
+           length: int | None = None, register: str | None = None, values: Any = None,
+           ok: bool = True) -> dict[str, Any]:
+    """A log record (see API.md, Log)."""
+    return {"t": t, "protocol": protocol, "instruction": instruction, "ids": ids, "address": address,
+            "length": length, "register": register, "values": values, "ok": ok}

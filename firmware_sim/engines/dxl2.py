@@ -1,0 +1,305 @@
+"""Dynamixel Protocol 2.0, servo side: every instruction of the e-manual, status errors, alert bit,
+Status Return Level, broadcast rules, Fast Sync/Bulk Read chains."""
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+from firmware_sim.codec import BROADCAST, p2_fast_status, p2_status, unstuff
+from firmware_sim.engines.base import Emission, P2Framer, Txn, p2_crc_ok, record
+from firmware_sim.servo import ACCESS, LENGTH, LIMIT, RANGE
+
+if TYPE_CHECKING:
+    from firmware_sim.bus import SimBus
+    from firmware_sim.servo_dxl2 import DxlServo
+
+RESULT_FAIL, INSTRUCTION, CRC, DATA_RANGE, DATA_LENGTH, DATA_LIMIT, ACCESS_ERR = 1, 2, 3, 4, 5, 6, 7
+_ERR = {None: 0, LENGTH: DATA_LENGTH, ACCESS: ACCESS_ERR, RANGE: DATA_RANGE, LIMIT: DATA_LIMIT}
+
+NAMES = {0x01: "ping", 0x02: "read", 0x03: "write", 0x04: "reg_write", 0x05: "action",
+         0x06: "factory_reset", 0x08: "reboot", 0x10: "clear", 0x20: "backup", 0x82: "sync_read",
+         0x83: "sync_write", 0x8A: "fast_sync_read", 0x92: "bulk_read", 0x93: "bulk_write",
+         0x9A: "fast_bulk_read"}
+_CLEAR_KEY = bytes([0x01, 0x44, 0x58, 0x4C, 0x22])
+_BACKUP_KEY = bytes([0x43, 0x54, 0x52, 0x4C])
+READ_LIKE = (0x02, 0x82, 0x8A, 0x92, 0x9A)
+PROTOCOL = "dynamixel2"
+
+
+class Dxl2Engine:
+    """Parses the host byte stream and executes instructions on the bus's servos."""
+
+    def __init__(self, bus: "SimBus", byte_timeout: float | None) -> None:
+        self.bus = bus
+        self.framer = P2Framer(byte_timeout)
+
+    def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:
+        """Bytes from the host (byte k arrives at ``t_first + k*tb``) -> executed transactions."""
+        return [self.process(pkt, t, host_baud) for pkt, t in self.framer.feed(data, t_first, tb)]
+
+    # ------------------------------------------------------------------ dispatch
+    def process(self, pkt: bytes, t: float, host_baud: int | None) -> Txn:
+        dev_id = pkt[4]
+        listeners = self.bus.listeners(host_baud)
+        if not p2_crc_ok(pkt):
+            inst = pkt[7] if len(pkt) > 9 else -1
+            txn = Txn(t, record(t, PROTOCOL, NAMES.get(inst, f"0x{inst & 0xFF:02X}"), [dev_id], ok=False))
+            if dev_id != BROADCAST:
+                targets = self._sync([s for s in listeners if s.id == dev_id], t)
+                txn.slots = self._unicast(targets, inst, lambda s: (CRC, b""))
+            return txn
+        body = unstuff(pkt[7:-2])
+        inst, params = body[0], bytes(body[1:])
+        name = NAMES.get(inst, f"0x{inst:02X}")
+        txn = Txn(t, record(t, PROTOCOL, name, [dev_id]))
+        if dev_id == BROADCAST:
+            targets = listeners
+        else:
+            targets = [s for s in listeners if s.id == dev_id]
+        self._sync(targets, t)
+        for s in targets:
+            s.note_rx(t)
+        handler = getattr(self, f"_{name}", None)
+        if handler is None:
+            if dev_id != BROADCAST:
+                txn.slots = self._unicast(targets, inst, lambda s: (INSTRUCTION, b""))
+            return txn
+        handler(txn, dev_id, targets, params, t)
+        return txn
+
+    def _sync(self, servos: Sequence["DxlServo"], t: float) -> Sequence["DxlServo"]:
+        for s in servos:
+            s.sync(t)
+        return servos
+
+    def _should_reply(self, s: "DxlServo", inst: int) -> bool:
+        if inst == 0x01:
+            return True
+        srl = s._get("status_return_level")
+        return srl >= 1 if inst in READ_LIKE else srl >= 2
+
+    def _unicast(self, targets: Sequence["DxlServo"], inst: int,
+                 fn: Callable[["DxlServo"], tuple[int, bytes] | None]) -> list[list[Emission]]:
+        slot = []
+        for s in targets:
+            sid, reply = s.id, self._should_reply(s, inst)    # decided on reception, before executing
+            result = fn(s)
+            if result is None or not reply:
+                continue
+            err, params = result
+            slot.append(Emission(s, p2_status(sid, err | s.status_error(), params)))
+        return [slot] if slot else []
+
+    def _read_one(self, s: "DxlServo", addr: int, length: int) -> tuple[int, bytes]:
+        if addr + length > s.table.end:
+            return ACCESS_ERR, b""
+        return 0, s.mem_read(addr, length)
+
+    # ------------------------------------------------------------------ instructions
+    def _ping(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        def pong(s):
+            m = s.spec["model_number"]
+            return 0, bytes([m & 0xFF, m >> 8, s.spec["firmware"]])
+        if dev_id != BROADCAST:
+            txn.slots = self._unicast(targets, 0x01, pong)
+            return
+        for sid in sorted({s.id for s in targets}):
+            txn.slots += self._unicast([s for s in targets if s.id == sid], 0x01, pong)
+
+    def _read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        if len(params) != 4:
+            fn = lambda s: (DATA_LENGTH, b"")  # noqa: E731
+        else:
+            addr, length = params[0] | params[1] << 8, params[2] | params[3] << 8
+            self._describe(txn, addr, length)
+            fn = lambda s: self._read_one(s, addr, length)  # noqa: E731
+        if dev_id != BROADCAST:
+            txn.slots = self._unicast(targets, 0x02, fn)
+
+    def _write(self, txn: Txn, dev_id: int, targets, params: bytes, t: float, inst: int = 0x03) -> None:
+        if len(params) < 3:
+            if dev_id != BROADCAST:
+                txn.slots = self._unicast(targets, inst, lambda s: (DATA_LENGTH, b""))
+            return
+        addr, data = params[0] | params[1] << 8, params[2:]
+        self._describe(txn, addr, len(data), {dev_id: data})
+
+        def do(s):
+            if inst == 0x04:
+                err = s.check_write(addr, data)
+                if err is None:
+                    s.pending_write = (addr, data)
+                    s._set("registered_instruction", 1)
+            else:
+                err = s.protocol_write(addr, data, t)
+            return _ERR[err], b""
+        slots = self._unicast(targets, inst, do)
+        if dev_id != BROADCAST:
+            txn.slots = slots
+
+    def _reg_write(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        self._write(txn, dev_id, targets, params, t, inst=0x04)
+
+    def _action(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        def do(s):
+            if s.pending_write is None:
+                return INSTRUCTION, b""
+            addr, data = s.pending_write
+            s.pending_write = None
+            s._set("registered_instruction", 0)
+            return _ERR[s.protocol_write(addr, data, t)], b""
+        slots = self._unicast(targets, 0x05, do)
+        if dev_id != BROADCAST:
+            txn.slots = slots
+
+    def _factory_reset(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        option = params[0] if params else 0xFF
+        keep = {0xFF: (), 0x01: ("id",), 0x02: ("id", "baud_rate")}.get(option)
+        if dev_id == BROADCAST and option == 0xFF:
+            return                                       # ignored by MX(2.0)/X firmware
+        if keep is None:
+            if dev_id != BROADCAST:
+                txn.slots = self._unicast(targets, 0x06, lambda s: (DATA_RANGE, b""))
+            return
+        slots = self._unicast(targets, 0x06, lambda s: (0, b""))
+        if dev_id != BROADCAST:
+            txn.slots = slots
+        txn.after += [lambda s=s: s.factory_reset(t, keep) for s in targets]
+
+    def _reboot(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        slots = self._unicast(targets, 0x08, lambda s: (0, b""))
+        if dev_id != BROADCAST:
+            txn.slots = slots
+        txn.after += [lambda s=s: s.reboot(t) for s in targets]
+
+    def _clear(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        def do(s):
+            if params != _CLEAR_KEY:
+                return DATA_RANGE, b""
+            if s._get("moving"):
+                return RESULT_FAIL, b""
+            s.clear_multi_turn(t)
+            return 0, b""
+        slots = self._unicast(targets, 0x10, do)
+        if dev_id != BROADCAST:
+            txn.slots = slots
+
+    def _backup(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        def do(s):
+            if not s.spec["backup"]:
+                return INSTRUCTION, b""
+            if len(params) != 5 or params[1:] != _BACKUP_KEY or params[0] not in (1, 2):
+                return DATA_RANGE, b""
+            if s._get("torque_enable"):
+                return RESULT_FAIL, b""
+            if params[0] == 1:
+                s.backup = bytes(s.mem)
+                s._set("backup_ready", 1)
+            else:
+                if s.backup is None:
+                    return RESULT_FAIL, b""
+                txn.after.append(lambda: s.restore_backup(t))
+            return 0, b""
+        slots = self._unicast(targets, 0x20, do)
+        if dev_id != BROADCAST:
+            txn.slots = slots
+
+    def _group_read(self, txn: Txn, targets, items: list[tuple[int, int, int]], inst: int, fast: bool) -> None:
+        """Sync/Bulk Read (normal: one status per ID in request order; fast: one chained packet)."""
+        if not fast:
+            for sid, addr, length in items:
+                group = [s for s in targets if s.id == sid]
+                txn.slots += self._unicast(group, inst, lambda s, a=addr, n=length: self._read_one(s, a, n))
+            return
+        announced = 1 + sum(n + 4 for _, _, n in items)
+        segments: list[tuple[int, int, bytes]] = []
+        owners: list["DxlServo"] = []
+        for sid, addr, length in items:
+            group = [s for s in targets if s.id == sid and s.spec["fast_read"] and self._should_reply(s, inst)]
+            if not group:
+                break                                     # the chain stops at a missing device
+            s = group[0]
+            err, data = self._read_one(s, addr, length)
+            if err:
+                data = bytes(length)
+            segments.append((err | s.status_error(), sid, data))
+            owners.append(s)
+        if not segments:
+            return
+        pkt = p2_fast_status(segments, announced)
+        pos = 0
+        for k, s in enumerate(owners):
+            seg_len = len(segments[k][2]) + 4 + (8 if k == 0 else 0)
+            txn.slots.append([Emission(s, pkt[pos:pos + seg_len], chain=True)])
+            pos += seg_len
+
+    def _sync_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float, fast: bool = False) -> None:
+        if dev_id != BROADCAST or len(params) < 5:
+            return
+        addr, length = params[0] | params[1] << 8, params[2] | params[3] << 8
+        ids = list(params[4:])
+        txn.record.update(ids=ids)
+        self._describe(txn, addr, length)
+        self._group_read(txn, targets, [(i, addr, length) for i in ids], 0x8A if fast else 0x82, fast)
+
+    def _fast_sync_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        self._sync_read(txn, dev_id, targets, params, t, fast=True)
+
+    def _bulk_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float, fast: bool = False) -> None:
+        if dev_id != BROADCAST or len(params) < 5 or len(params) % 5:
+            return
+        items, seen = [], set()
+        for k in range(0, len(params), 5):
+            sid = params[k]
+            if sid in seen:
+                continue
+            seen.add(sid)
+            items.append((sid, params[k + 1] | params[k + 2] << 8, params[k + 3] | params[k + 4] << 8))
+        txn.record.update(ids=[i for i, _, _ in items],
+                          values={str(i): {"address": a, "length": n} for i, a, n in items})
+        self._group_read(txn, targets, items, 0x9A if fast else 0x92, fast)
+
+    def _fast_bulk_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        self._bulk_read(txn, dev_id, targets, params, t, fast=True)
+
+    def _sync_write(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        if dev_id != BROADCAST or len(params) < 4:
+            return
+        addr, length = params[0] | params[1] << 8, params[2] | params[3] << 8
+        body = params[4:]
+        if length == 0 or len(body) % (length + 1):
+            return
+        chunks = {}
+        for k in range(0, len(body), length + 1):
+            chunks[body[k]] = body[k + 1:k + 1 + length]
+        txn.record.update(ids=list(chunks))
+        self._describe(txn, addr, length, chunks)
+        for s in targets:
+            if s.id in chunks:
+                s.protocol_write(addr, chunks[s.id], t)
+
+    def _bulk_write(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
+        if dev_id != BROADCAST:
+            return
+        k, items = 0, []
+        while k + 5 <= len(params):
+            sid, addr, length = params[k], params[k + 1] | params[k + 2] << 8, params[k + 3] | params[k + 4] << 8
+            data = params[k + 5:k + 5 + length]
+            if len(data) != length:
+                break
+            items.append((sid, addr, data))
+            k += 5 + length
+        txn.record.update(ids=[i for i, _, _ in items], values={
+            str(i): {"address": a, "length": len(d), "value": self.bus.decode_value(i, a, d)} for i, a, d in items})
+        for sid, addr, data in items:
+            for s in targets:
+                if s.id == sid:
+                    s.protocol_write(addr, data, t)
+
+    # ------------------------------------------------------------------ log helpers
+    def _describe(self, txn: Txn, addr: int, length: int, data: dict[int, bytes] | None = None) -> None:
+        rec = txn.record
+        rec["address"], rec["length"] = addr, length
+        rec["register"] = self.bus.register_name(rec["ids"][0] if rec["ids"] else None, addr)
+        if data is not None:
+            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}

@@ -1,0 +1,128 @@
+"""Feetech SCS/STS protocol, servo side: ping (answered even on broadcast), read, write, reg write,
+action, sync read, sync write, recovery (0x06), reset (0x0A), restart (0x08). The status byte only
+carries alarm bits; bad checksums and unknown instructions get no answer."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from firmware_sim.codec import BROADCAST, p1_packet
+from firmware_sim.engines.base import Emission, P1Framer, Txn, p1_checksum_ok, record
+
+if TYPE_CHECKING:
+    from firmware_sim.bus import SimBus
+
+NAMES = {0x01: "ping", 0x02: "read", 0x03: "write", 0x04: "reg_write", 0x05: "action",
+         0x06: "recovery", 0x08: "restart", 0x0A: "reset", 0x82: "sync_read", 0x83: "sync_write"}
+PROTOCOL = "feetech"
+
+
+class FeetechEngine:
+    """Feetech servo-side engine."""
+
+    def __init__(self, bus: "SimBus", byte_timeout: float | None) -> None:
+        self.bus = bus
+        self.framer = P1Framer(byte_timeout)
+        self._received: dict[int, tuple[int, int]] = {}
+
+    def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:
+        """Bytes from the host -> executed transactions."""
+        return [self.process(pkt, t, host_baud) for pkt, t in self.framer.feed(data, t_first, tb)]
+
+    def _reply(self, s, inst: int, params: bytes = b"") -> list[Emission]:
+        sid, level = self._received.get(id(s), (s.id, s._get("response_status_level")))
+        if inst not in (0x01, 0x02) and level == 0:
+            return []
+        return [Emission(s, p1_packet(sid, s.status_error(), params))]
+
+    def process(self, pkt: bytes, t: float, host_baud: int | None) -> Txn:
+        dev_id, inst, params = pkt[2], pkt[4], bytes(pkt[5:-1])
+        name = NAMES.get(inst, f"0x{inst:02X}")
+        txn = Txn(t, record(t, PROTOCOL, name, [dev_id]))
+        if not p1_checksum_ok(pkt):
+            txn.record["ok"] = False
+            return txn
+        listeners = self.bus.listeners(host_baud)
+        bcast = dev_id == BROADCAST
+        targets = listeners if bcast else [s for s in listeners if s.id == dev_id]
+        for s in targets:
+            s.sync(t)
+            s.note_rx(t)
+        self._received = {id(s): (s.id, s._get("response_status_level")) for s in targets}
+        slot: list[Emission] = []
+        if inst == 0x01:
+            for s in targets:
+                slot += self._reply(s, inst)
+            if slot:
+                txn.slots.append(slot)                    # broadcast too: every servo answers at once
+            return txn
+        if inst == 0x02 and len(params) == 2:
+            addr, length = params
+            self._describe(txn, addr, length)
+            for s in targets:
+                slot += self._reply(s, inst, self._read_bytes(s, addr, length))
+        elif inst in (0x03, 0x04) and len(params) >= 2:
+            addr, data = params[0], params[1:]
+            self._describe(txn, addr, len(data), {dev_id: data})
+            for s in targets:
+                if inst == 0x03:
+                    s.protocol_write(addr, data, t)
+                else:
+                    s.pending_write = (addr, data)
+                    s._set("async_write_flag", 1)
+                slot += self._reply(s, inst)
+        elif inst == 0x05:
+            for s in targets:
+                if s.pending_write is not None:
+                    addr, data = s.pending_write
+                    s.pending_write = None
+                    s._set("async_write_flag", 0)
+                    s.protocol_write(addr, data, t)
+                slot += self._reply(s, inst)
+        elif inst == 0x06:
+            for s in targets:
+                slot += self._reply(s, inst)
+                txn.after.append(lambda s=s: s.factory_reset(t, ("id",)))
+        elif inst == 0x08:
+            for s in targets:
+                txn.after.append(lambda s=s: s.reboot(t))     # restart: no status
+        elif inst == 0x0A:
+            for s in targets:
+                if s.spec["multi_turn"]:
+                    s._p = s._p % 4096
+                    s._refresh(t)
+                slot += self._reply(s, inst)
+        elif inst == 0x82 and bcast and len(params) >= 3:
+            addr, length, ids = params[0], params[1], list(params[2:])
+            txn.record["ids"] = ids
+            self._describe(txn, addr, length)
+            for sid in ids:
+                group = [s for s in targets if s.id == sid and s.spec["sync_read"]]
+                sslot = [e for s in group for e in self._reply(s, 0x02, self._read_bytes(s, addr, length))]
+                if sslot:
+                    txn.slots.append(sslot)
+            return txn
+        elif inst == 0x83 and bcast and len(params) >= 2:
+            addr, length, body = params[0], params[1], params[2:]
+            if length and len(body) % (length + 1) == 0:
+                chunks = {body[k]: body[k + 1:k + 1 + length] for k in range(0, len(body), length + 1)}
+                txn.record["ids"] = list(chunks)
+                self._describe(txn, addr, length, chunks)
+                for s in targets:
+                    if s.id in chunks:
+                        s.protocol_write(addr, chunks[s.id], t)
+            return txn
+        if slot and not bcast:
+            txn.slots.append(slot)
+        return txn
+
+    @staticmethod
+    def _read_bytes(s, addr: int, length: int) -> bytes:
+        data = s.mem_read(addr, length)
+        return data + bytes(length - len(data))           # past the end of memory: zeros
+
+    def _describe(self, txn: Txn, addr: int, length: int, data: dict[int, bytes] | None = None) -> None:
+        rec = txn.record
+        rec["address"], rec["length"] = addr, length
+        rec["register"] = self.bus.register_name(rec["ids"][0], addr)
+        if data is not None:
+            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}

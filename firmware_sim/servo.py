@@ -1,0 +1,384 @@
+"""One simulated servo: its memory image (control table), firmware rules for writes, and physics.
+
+The shaft state is kept in encoder ticks of the physical shaft (``_p``); registers show it through
+the model's offset/direction rules. Motion follows closed-form profiles (:mod:`firmware_sim.motion`)
+evaluated on the bus clock, so no integration loop runs while nothing talks to the bus.
+"""
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+
+from firmware_sim import motion
+from firmware_sim.errors import SimConfigError, SimError
+from firmware_sim.memory import decode, encode
+from firmware_sim.tables import ModelSpec, Register
+
+# Condition bits shared by the three families (Dynamixel P2 Hardware Error Status, P1 error byte,
+# Feetech status): input voltage, overheating, overload.
+VOLTAGE, OVERHEAT, OVERLOAD = 0x01, 0x04, 0x20
+
+#: write-check results (mapped to status errors by each protocol engine)
+OK, LENGTH, ACCESS, RANGE, LIMIT = None, "length", "access", "range", "limit"
+
+AMBIENT_C = 25.0
+THERMAL_TAU_S = 30.0
+PUSH_HOLD_S = 0.5
+
+
+class SimServo:
+    """A servo on a :class:`~firmware_sim.bus.SimBus` (use ``bus.servo(id)``).
+
+    Public API: ``model``, ``id``, ``family``, ``registers``, ``read``, ``write``, ``read_bytes``,
+    ``position``, ``velocity``, ``torque_enabled``, ``hardware_error``, ``push``, ``move_to``.
+    """
+
+    big_endian = False
+
+    def __init__(self, spec: ModelSpec, servo_id: int, lock: threading.RLock, now: Callable[[], float],
+                 overrides: dict[str, int] | None = None) -> None:
+        self.spec = spec
+        self.model = spec.name
+        self.family = spec.family
+        self.table = spec.table
+        self._lock = lock
+        self._now = now
+        self.mem = bytearray(self.table.end)
+        self._order = "big" if self.big_endian else "little"
+        self._id_addr = self.table.by_name["id"].addr
+        for reg in self.table.registers:
+            self.mem[reg.addr:reg.addr + reg.size] = encode(reg, reg.default, self.big_endian)
+        self._set("id", servo_id)
+        t = now()
+        self._t = t
+        self._p = float(self._initial_position())
+        self._profile: motion.Profile | None = None
+        self._temp = AMBIENT_C + 3.0
+        self._volts = spec["nominal_voltage"] / 10.0
+        self._forced_volts: float | None = None
+        self._forced_overheat = False
+        self._overload_pending = False
+        self._ext_load = 0.0
+        self._ext_until = -math.inf
+        self._ext_deflect = 0.0
+        self._last_rx = t
+        self.pending_write: tuple[int, bytes] | None = None     # Reg Write buffer
+        self.backup: bytes | None = None
+        self.silent = False
+        if overrides:
+            for name, value in overrides.items():
+                if name == "present_position":
+                    self._p = float(value)
+                    continue
+                if name not in self.table.by_name:
+                    raise SimConfigError(f"{self.model} has no register {name!r}; "
+                                         f"choose from: {', '.join(self.registers)}")
+                self._set(name, value)
+        self.persisted = bytes(self.mem)     # image that survives a power cycle (EEPROM part used)
+        self._refresh(t)
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def id(self) -> int:
+        """Present ID register value."""
+        return self.mem[self._id_addr]
+
+    @property
+    def registers(self) -> list[str]:
+        """Register names of this model in control-table order."""
+        return [r.name for r in self.table.registers]
+
+    def read(self, name: str) -> int:
+        """Decoded raw value of register ``name`` (after advancing physics to bus time)."""
+        with self._lock:
+            self.sync(self._now())
+            return self._get(self._reg(name).name)
+
+    def write(self, name: str, value: int) -> None:
+        """Write a raw value, bypassing protocol checks; firmware side effects (motion) still run."""
+        with self._lock:
+            t = self._now()
+            self.sync(t)
+            reg = self._reg(name)
+            self._apply(reg.addr, encode(reg, value, self.big_endian), t)
+            self._refresh(t)
+
+    def read_bytes(self, addr: int, n: int) -> bytes:
+        """Raw memory bytes ``[addr, addr+n)`` (no indirect mapping)."""
+        with self._lock:
+            self.sync(self._now())
+            return bytes(self.mem[addr:addr + n])
+
+    @property
+    def position(self) -> int:
+        """Present position [ticks] as the register shows it."""
+        return self.read("present_position")
+
+    @property
+    def velocity(self) -> float:
+        """Shaft velocity [ticks/s] (register frame)."""
+        with self._lock:
+            t = self._now()
+            self.sync(t)
+            return self._direction() * self._state(t)[1]
+
+    @property
+    def torque_enabled(self) -> bool:
+        """True while the motor holds/moves the shaft."""
+        return self.read("torque_enable") == 1
+
+    @property
+    def hardware_error(self) -> int:
+        """Dynamixel P2: Hardware Error Status; P1 / Feetech: alarm bits (voltage 1, overheat 4, overload 32)."""
+        with self._lock:
+            self.sync(self._now())
+            return self._alarm_bits()
+
+    def push(self, ticks: float) -> None:
+        """An external hand: torque off -> the shaft moves by ``ticks`` (register frame, signed);
+        torque on -> an external load proportional to ``ticks`` for 0.5 s (100 ticks = 100 %)."""
+        with self._lock:
+            t = self._now()
+            self.sync(t)
+            if self._profile is None:
+                self._p += self._direction() * float(ticks)
+            else:
+                self._ext_load = max(-1.5, min(1.5, ticks / 100.0))
+                self._ext_deflect = 0.05 * ticks
+                self._ext_until = t + PUSH_HOLD_S
+                if abs(self._ext_load) >= 1.0:
+                    self._overload_pending = True
+                    self._check_conditions(t)
+            self._refresh(t)
+
+    def move_to(self, ticks: float) -> None:
+        """Torque off only: put the shaft where the present position reads ``ticks``."""
+        with self._lock:
+            t = self._now()
+            self.sync(t)
+            if self._profile is not None:
+                raise SimError(f"servo {self.id}: move_to needs torque off (use push for a force)")
+            self._p += self._direction() * (float(ticks) - self._get("present_position"))
+            self._refresh(t)
+
+    def __repr__(self) -> str:
+        return f"<SimServo {self.model} id={self.id}>"
+
+    # ------------------------------------------------------------------ register helpers
+    def _reg(self, name: str) -> Register:
+        try:
+            return self.table.by_name[name]
+        except KeyError:
+            raise SimError(f"{self.model} has no register {name!r}; choose from: "
+                           f"{', '.join(self.registers)}") from None
+
+    def has(self, name: str) -> bool:
+        return name in self.table.by_name
+
+    def _get(self, name: str) -> int:
+        reg = self.table.by_name[name]
+        a = reg.addr
+        if reg.size == 1 and reg.sign == "-":
+            return self.mem[a]
+        if reg.sign == "-":
+            return int.from_bytes(self.mem[a:a + reg.size], self._order)
+        return decode(reg, bytes(self.mem[a:a + reg.size]), self.big_endian)
+
+    def _set(self, name: str, value: int) -> None:
+        reg = self.table.by_name[name]
+        a = reg.addr
+        if reg.sign in ("-", "2c"):
+            n = reg.size
+            self.mem[a:a + n] = (int(value) & ((1 << (8 * n)) - 1)).to_bytes(n, self._order)
+        else:
+            self.mem[a:a + reg.size] = encode(reg, value, self.big_endian)
+
+    def _opt(self, name: str, default: int = 0) -> int:
+        return self._get(name) if name in self.table.by_name else default
+
+    # ------------------------------------------------------------------ protocol-facing
+    def mem_read(self, addr: int, length: int) -> bytes:
+        """Bytes the protocol returns for a read of ``[addr, addr+length)`` (gaps read 0)."""
+        return bytes(self.mem[addr:addr + length])
+
+    def check_write(self, addr: int, data: bytes) -> str | None:
+        """Firmware acceptance of a protocol write: OK (None) or LENGTH/ACCESS/RANGE/LIMIT."""
+        raise NotImplementedError
+
+    def protocol_write(self, addr: int, data: bytes, t: float) -> str | None:
+        """Check and apply a write received over the bus; returns the check result."""
+        self.sync(t)
+        err = self.check_write(addr, data)
+        if err is None:
+            self._apply(addr, data, t)
+            self._refresh(t)
+        return err
+
+    def note_rx(self, t: float) -> None:
+        """The servo heard a valid instruction packet (bus watchdog)."""
+        self.sync(t)
+        self._last_rx = t
+
+    def host_baud(self) -> int:
+        """The baud this servo listens at (from its baud_rate register)."""
+        return self.spec["baud_table"].get(self._get("baud_rate"), 0)
+
+    def rdt(self) -> float:
+        """Return Delay Time [s]."""
+        return self._opt("return_delay_time") * 2e-6
+
+    def status_error(self) -> int:
+        """Error bits every status packet carries (family specific)."""
+        raise NotImplementedError
+
+    def reboot(self, t: float) -> None:
+        """Power-cycle semantics: RAM back to defaults, torque off, errors cleared."""
+        self.sync(t)
+        eeprom_end = self.spec["eeprom_end"]
+        keep = self._eeprom_after_reboot()
+        for reg in self.table.registers:
+            if reg.addr >= eeprom_end:
+                self.mem[reg.addr:reg.addr + reg.size] = encode(reg, reg.default, self.big_endian)
+        self.mem[:eeprom_end] = keep[:eeprom_end]
+        self._profile = None
+        self._overload_pending = False
+        self.pending_write = None
+        self._ext_until = -math.inf
+        self._after_reboot(t)
+        self._refresh(t)
+
+    def factory_reset(self, t: float, keep: tuple[str, ...] = ()) -> None:
+        """Every item back to its default except ``keep`` (e.g. ("id", "baud_rate")), then reboot."""
+        saved = {name: self._get(name) for name in keep}
+        for reg in self.table.registers:
+            self.mem[reg.addr:reg.addr + reg.size] = encode(reg, reg.default, self.big_endian)
+        for name, value in saved.items():
+            self._set(name, value)
+        self.persisted = bytes(self.mem)
+        self.reboot(t)
+
+    def _eeprom_after_reboot(self) -> bytes:
+        return bytes(self.mem)
+
+    def _after_reboot(self, t: float) -> None:
+        pass
+
+    # ------------------------------------------------------------------ physics
+    def _initial_position(self) -> float:
+        lo, hi = self.spec.facts.get("position_range", (0, 4095))
+        return (lo + hi + 1) // 2
+
+    def _direction(self) -> int:
+        return 1
+
+    def _state(self, t: float) -> tuple[float, float, float]:
+        if self._profile is None:
+            return self._p, 0.0, 0.0
+        return self._profile.state(t)
+
+    def _max_speed(self) -> float:
+        """No-load speed [ticks/s]."""
+        return self.spec["no_load_rpm"] / 60.0 * self.spec["ticks_per_rev"]
+
+    def _hold(self, t: float) -> None:
+        p, _, _ = self._state(t)
+        self._p = p
+        self._profile = motion.Profile(t, p)
+
+    def _limp(self, t: float) -> None:
+        p, _, _ = self._state(t)
+        self._p = p
+        self._profile = None
+
+    def sync(self, t: float) -> None:
+        """Advance physics to bus time ``t`` [s] and refresh the present-value registers."""
+        if t <= self._t:
+            return
+        self._before_sync(t)
+        dt = t - self._t
+        load = self._load(t)
+        target = AMBIENT_C + 3.0 + 20.0 * load * load
+        self._temp += (target - self._temp) * (1.0 - math.exp(-dt / THERMAL_TAU_S))
+        if self._profile is not None:
+            p, _, _ = self._profile.state(t)
+            self._p = p
+            if not self._profile.running(t) and self._profile.segments:
+                self._profile = motion.Profile(t, p, [], 0.0, self._profile.kind)
+        self._t = t
+        self._check_conditions(t)
+        self._refresh(t)
+
+    def _before_sync(self, t: float) -> None:
+        pass
+
+    def _load(self, t: float) -> float:
+        """Load as a fraction of stall torque (signed)."""
+        _, v, a = self._state(t)
+        vmax = self._max_speed()
+        load = 0.3 * a / (vmax / 0.05) + (0.05 * (1 if v > 0 else -1) if v else 0.0)
+        if t < self._ext_until:
+            load += self._ext_load
+        return max(-1.0, min(1.0, load))
+
+    def conditions(self, t: float) -> int:
+        """Live fault conditions (VOLTAGE | OVERHEAT | OVERLOAD bits)."""
+        bits = 0
+        volts = self._forced_volts if self._forced_volts is not None else self._volts
+        lo, hi = self._voltage_limits()
+        if not lo <= volts <= hi:
+            bits |= VOLTAGE
+        if self._forced_overheat:
+            self._temp = max(self._temp, self._temp_limit() + 2.0)
+        if self._temp > self._temp_limit():
+            bits |= OVERHEAT
+        if self._overload_pending:
+            bits |= OVERLOAD
+        return bits
+
+    def _voltage_limits(self) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def _temp_limit(self) -> float:
+        raise NotImplementedError
+
+    def _check_conditions(self, t: float) -> None:
+        raise NotImplementedError
+
+    def _alarm_bits(self) -> int:
+        raise NotImplementedError
+
+    def _refresh(self, t: float) -> None:
+        raise NotImplementedError
+
+    def _apply(self, addr: int, data: bytes, t: float) -> None:
+        """Write ``data`` at ``addr`` (already accepted) and run the firmware side effects."""
+        raise NotImplementedError
+
+    # fault hooks used by the bus
+    def force_overload(self, t: float) -> None:
+        self.sync(t)
+        self._overload_pending = True
+        self._check_conditions(t)
+        self._refresh(t)
+
+    def force_overheat(self, on: bool, t: float) -> None:
+        self.sync(t)
+        self._forced_overheat = on
+        if not on:
+            self._temp = min(self._temp, AMBIENT_C + 3.0)
+        self._check_conditions(t)
+        self._refresh(t)
+
+    def force_voltage(self, volts: float | None, t: float) -> None:
+        self.sync(t)
+        self._forced_volts = volts
+        self._check_conditions(t)
+        self._refresh(t)
+
+    def _present_volts(self) -> float:
+        return self._forced_volts if self._forced_volts is not None else self._volts
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x

@@ -1,0 +1,280 @@
+"""Dynamixel X / MX(2.0) firmware rules (Protocol 2.0 control table)."""
+from __future__ import annotations
+
+import math
+
+from firmware_sim import motion
+from firmware_sim.memory import decode
+from firmware_sim.servo import ACCESS, LENGTH, LIMIT, RANGE, SimServo, _clip
+
+GOALS = ("goal_pwm", "goal_current", "goal_velocity", "goal_position")
+POSITION_MODES = (3, 4, 5)
+_PROFILE_BITS = {"trapezoid": 0x30, "triangle": 0x20, "rectangle": 0x10, "step": 0x00, "velocity": 0x30}
+
+
+class DxlServo(SimServo):
+    """Dynamixel Protocol 2.0 servo (XL330-M288, XL430-W250, XM430-W350, MX-28)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self._indirect: dict[int, int] = {}
+        super().__init__(*args, **kwargs)
+        self._index_indirect()
+
+    # ---------------------------------------------------------------- indirect addressing
+    def _index_indirect(self) -> None:
+        """Map Indirect Data byte address -> its Indirect Address register."""
+        self._indirect = {}
+        for reg in self.table.registers:
+            if reg.name.startswith("indirect_data_"):
+                k = reg.name.rsplit("_", 1)[1]
+                self._indirect[reg.addr] = self.table.by_name[f"indirect_address_{k}"].addr
+
+    def _target(self, data_addr: int) -> int:
+        a = self._indirect[data_addr]
+        return int.from_bytes(self.mem[a:a + 2], "little")
+
+    def mem_read(self, addr: int, length: int) -> bytes:
+        out = bytearray(self.mem[addr:addr + length])
+        if self._indirect:
+            for i in range(length):
+                a = addr + i
+                if a in self._indirect:
+                    tgt = self._target(a)
+                    out[i] = self.mem[tgt] if 0 <= tgt < len(self.mem) else 0
+        return bytes(out)
+
+    # ---------------------------------------------------------------- write rules
+    def check_write(self, addr: int, data: bytes) -> str | None:
+        end = addr + len(data)
+        if addr < 0 or end > self.table.end:
+            return ACCESS
+        regs = self.table.overlapping(addr, len(data))
+        for reg in regs:
+            if reg.addr < addr or reg.addr + reg.size > end:
+                return LENGTH
+        torque = self._get("torque_enable")
+        for reg in regs:
+            if not reg.writable:
+                return ACCESS
+            if reg.eeprom and torque:
+                return ACCESS
+        for reg in regs:
+            if reg.name.startswith("indirect_data_"):
+                tgt = self.table.owner(self._target(reg.addr))
+                if tgt is None or not tgt.writable or (tgt.eeprom and torque):
+                    return ACCESS
+                continue
+            value = decode(reg, data[reg.addr - addr:reg.addr - addr + reg.size])
+            if not reg.in_range(value):
+                return RANGE
+            if reg.name in GOALS and self._get("bus_watchdog") == -1:
+                return RANGE
+            err = self._check_limit(reg.name, value)
+            if err:
+                return err
+        return None
+
+    def _check_limit(self, name: str, value: int) -> str | None:
+        mode = self._get("operating_mode")
+        if name == "goal_position" and mode == 3:
+            if not self._get("min_position_limit") <= value <= self._get("max_position_limit"):
+                return LIMIT
+        elif name == "goal_velocity" and abs(value) > self._get("velocity_limit"):
+            return LIMIT
+        elif name == "goal_pwm" and abs(value) > self._get("pwm_limit"):
+            return LIMIT
+        elif name == "goal_current" and abs(value) > self._get("current_limit"):
+            return LIMIT
+        elif name == "profile_acceleration" and self.has("acceleration_limit") \
+                and value > self._get("acceleration_limit"):
+            return LIMIT
+        return None
+
+    def _apply(self, addr: int, data: bytes, t: float) -> None:
+        touched: list[str] = []
+        for i, b in enumerate(data):
+            a = addr + i
+            if a in self._indirect:
+                tgt = self._target(a)
+                if 0 <= tgt < len(self.mem):
+                    self.mem[tgt] = b
+                    reg = self.table.owner(tgt)
+                else:
+                    reg = None
+            else:
+                self.mem[a] = b
+                reg = self.table.owner(a)
+            if reg is not None and reg.name not in touched:
+                touched.append(reg.name)
+        # torque changes first, then goals (a packet may carry both through indirect data)
+        for name in sorted(touched, key=lambda n: n != "torque_enable"):
+            self._on_write(name, t)
+
+    def _on_write(self, name: str, t: float) -> None:
+        if name == "torque_enable":
+            on = self._get("torque_enable") == 1
+            if on and self._profile is None:
+                if self._get("hardware_error_status"):
+                    self._set("torque_enable", 0)       # a latched error keeps the motor off
+                    return
+                if self._get("operating_mode") == 3:
+                    self._p = self._p % 4096 if self._direction() > 0 else self._p
+                self._hold(t)
+                self._refresh(t)
+                self._set("goal_position", self._get("present_position"))
+            elif not on and self._profile is not None:
+                self._limp(t)
+        elif name in ("goal_position", "goal_velocity", "goal_pwm", "goal_current"):
+            if self._profile is None and self._get("drive_mode") & 8 \
+                    and not self._get("hardware_error_status"):
+                self._set("torque_enable", 1)           # Drive Mode bit 3: torque on by goal update
+                self._hold(t)
+            self._move(t)
+        elif name == "operating_mode":
+            self._set("profile_velocity", 0)
+            self._set("profile_acceleration", 0)
+            self._set("goal_pwm", self._get("pwm_limit"))
+            if self.has("current_limit"):
+                self._set("goal_current", self._get("current_limit"))
+        elif name == "bus_watchdog":
+            self._last_rx = t
+        elif name.startswith("indirect_address_"):
+            self._index_indirect()
+
+    # ---------------------------------------------------------------- motion
+    def _direction(self) -> int:
+        return -1 if self._get("drive_mode") & 1 else 1
+
+    def _vel_unit(self) -> float:
+        return self.spec["velocity_unit"]
+
+    def _move(self, t: float) -> None:
+        if self._profile is None:
+            return
+        mode = self._get("operating_mode")
+        p, v, _ = self._state(t)
+        vmax_motor = self._max_speed()
+        if mode in POSITION_MODES:
+            goal = self._direction() * (self._get("goal_position") - self._get("homing_offset"))
+            if self._get("drive_mode") & 4:          # time-based profile
+                vmax, amax = motion.time_based_limits(goal - p, self._get("profile_velocity"),
+                                                      self._get("profile_acceleration"))
+            else:
+                pv, pa = self._get("profile_velocity"), self._get("profile_acceleration")
+                vmax = pv * self._vel_unit() if pv else math.inf
+                amax = pa * self.spec["accel_unit"] if pa else math.inf
+                if self.has("acceleration_limit") and math.isinf(amax):
+                    amax = self._get("acceleration_limit") * self.spec["accel_unit"] or math.inf
+            vlim = self._get("velocity_limit") * self._vel_unit()
+            vmax = min(vmax, vmax_motor, vlim if vlim > 0 else math.inf)
+            if vmax <= 0:
+                vmax = vmax_motor
+            self._profile = motion.plan_position(t, p, v, goal, vmax, amax)
+        else:
+            if mode == 1:
+                target = self._get("goal_velocity") * self._vel_unit()
+            elif mode == 16:
+                target = self._get("goal_pwm") / 885.0 * vmax_motor
+            else:                                    # current mode: speed follows commanded torque
+                target = self._get("goal_current") / max(1, self._opt("current_limit", 1)) * vmax_motor
+            target = self._direction() * _clip(target, -vmax_motor, vmax_motor)
+            pa = self._get("profile_acceleration")
+            amax = pa * self.spec["accel_unit"] if pa else math.inf
+            self._profile = motion.plan_velocity(t, p, v, target, amax)
+
+    def _stop(self, t: float) -> None:
+        """Decelerate to rest (bus watchdog)."""
+        if self._profile is None:
+            return
+        p, v, _ = self._state(t)
+        pa = self._get("profile_acceleration")
+        amax = pa * self.spec["accel_unit"] if pa else math.inf
+        self._profile = motion.plan_velocity(t, p, v, 0.0, amax)
+
+    def _before_sync(self, t: float) -> None:
+        wd = self._get("bus_watchdog")
+        if wd > 0 and self._profile is not None:
+            deadline = self._last_rx + wd * 0.020
+            if deadline <= t:
+                self._stop(max(deadline, self._t))
+                self._set("bus_watchdog", -1)
+
+    # ---------------------------------------------------------------- conditions
+    def _voltage_limits(self) -> tuple[float, float]:
+        return self._get("min_voltage_limit") / 10.0, self._get("max_voltage_limit") / 10.0
+
+    def _temp_limit(self) -> float:
+        return float(self._get("temperature_limit"))
+
+    def _check_conditions(self, t: float) -> None:
+        bits = self.conditions(t) & self._get("shutdown")
+        if bits:
+            self._set("hardware_error_status", self._get("hardware_error_status") | bits)
+            if self._profile is not None:
+                self._limp(t)
+            self._set("torque_enable", 0)
+        self._overload_pending = False if bits & 0x20 else self._overload_pending
+
+    def _alarm_bits(self) -> int:
+        return self._get("hardware_error_status")
+
+    def status_error(self) -> int:
+        return 0x80 if self._get("hardware_error_status") else 0
+
+    # ---------------------------------------------------------------- present values
+    def _refresh(self, t: float) -> None:
+        p, v, a = self._state(t)
+        d = self._direction()
+        vu = self._vel_unit()
+        deflect = self._ext_deflect if t < self._ext_until else 0.0
+        present = int(round(d * p + self._get("homing_offset") + deflect))
+        self._set("present_position", present)
+        self._set("position_trajectory", present)
+        pv = int(round(d * v / vu))
+        self._set("present_velocity", pv)
+        self._set("velocity_trajectory", pv)
+        running = self._profile is not None and self._profile.running(t)
+        self._set("moving", 1 if running or abs(pv) > self._get("moving_threshold") else 0)
+        status = 0
+        if self._profile is not None:
+            if running:
+                status |= 0x02 | _PROFILE_BITS.get(self._profile.kind, 0)
+            elif abs(self._get("goal_position") - present) <= 1:
+                status |= 0x01
+        self._set("moving_status", status)
+        load = self._load(t) * d
+        self._set("present_pwm", int(round(_clip(load * 885 + 0.6 * 885 * d * v / self._max_speed(),
+                                                 -885, 885))) if self._profile is not None else 0)
+        if self.has("present_load"):
+            self._set("present_load", int(round(load * 1000)))
+        else:
+            self._set("present_current", int(round(load * self.spec["stall_current_ma"]
+                                                    / self.spec["current_unit_ma"])))
+        self._set("realtime_tick", int(t * 1000) % 32768)
+        self._set("present_input_voltage", int(round(self._present_volts() * 10)))
+        self._set("present_temperature", int(round(self._temp)))
+        self._set("registered_instruction", 1 if self.pending_write else 0)
+
+    def _after_reboot(self, t: float) -> None:
+        self._p = self._p % 4096 if self._get("operating_mode") == 3 else self._p
+        self._last_rx = t
+        self._refresh(t)
+        self._set("goal_position", self._get("present_position"))
+        if self._opt("startup_configuration") & 1:     # bit 0: torque on at boot
+            self._set("torque_enable", 1)
+            self._hold(t)
+
+    def clear_multi_turn(self, t: float) -> None:
+        """Clear (0x10): bring the shaft's multi-turn count back into one turn (0..4095)."""
+        p = self._state(t)[0] % 4096
+        self._p = p
+        if self._profile is not None:
+            self._profile = type(self._profile)(t, p)
+        self._refresh(t)
+        self._set("goal_position", self._get("present_position"))
+
+    def restore_backup(self, t: float) -> None:
+        """Control Table Backup restore: EEPROM from the backup image, then reboot."""
+        if self.backup is not None:
+            self.mem[:64] = self.backup[:64]
+        self.reboot(t)

@@ -1,0 +1,121 @@
+"""The line between servos and host: byte-timed receive queues, collisions, the USB latency timer."""
+from __future__ import annotations
+
+import bisect
+from collections.abc import Callable
+
+
+class RxQueue:
+    """Bytes travelling to one host endpoint. A segment ``[t0, tb, data, pos]`` makes byte ``j``
+    visible at ``t0 + j*tb`` (bus time, s); segments are kept in start-time order."""
+
+    def __init__(self, notify: Callable[[], None] | None = None) -> None:
+        self.segs: list[list] = []
+        self.notify = notify
+
+    def push(self, t0: float, tb: float, data: bytes) -> None:
+        """Schedule ``data``; byte j becomes visible at ``t0 + j*tb``."""
+        if not data:
+            return
+        keys = [s[0] for s in self.segs]
+        self.segs.insert(bisect.bisect_right(keys, t0), [t0, tb, bytes(data), 0])
+        if self.notify is not None:
+            self.notify()
+
+    @staticmethod
+    def _visible(seg: list, now: float) -> int:
+        t0, tb, data, _ = seg
+        if now < t0:
+            return 0
+        if tb <= 0:
+            return len(data)
+        return min(len(data), int((now - t0) / tb + 1e-9) + 1)
+
+    def available(self, now: float) -> int:
+        """Number of bytes readable at bus time ``now``."""
+        n = 0
+        for seg in self.segs:
+            vis = self._visible(seg, now) - seg[3]
+            n += max(0, vis)
+            if seg[3] + max(0, vis) < len(seg[2]):
+                break
+        return n
+
+    def read(self, size: int, now: float) -> bytes:
+        """Take up to ``size`` visible bytes."""
+        out = bytearray()
+        while self.segs and len(out) < size:
+            seg = self.segs[0]
+            vis = self._visible(seg, now)
+            take = min(vis - seg[3], size - len(out))
+            if take > 0:
+                out += seg[2][seg[3]:seg[3] + take]
+                seg[3] += take
+            if seg[3] >= len(seg[2]):
+                self.segs.pop(0)
+                continue
+            break
+        return bytes(out)
+
+    def discard_visible(self, now: float) -> None:
+        """reset_input_buffer: drop what has arrived; bytes still on the wire keep coming."""
+        self.read(1 << 30, now)
+
+    def clear(self) -> None:
+        """Drop everything, also bytes still on the wire."""
+        self.segs.clear()
+
+    def next_time(self, chunk: int = 1) -> float | None:
+        """Bus time at which the next ``chunk`` unread bytes of the head segment (or all of it, if
+        fewer remain) are visible; None when empty. Servers use chunk=64 to forward whole packets
+        (as a USB adapter hands over packets, not single bytes)."""
+        if not self.segs:
+            return None
+        t0, tb, data, pos = self.segs[0]
+        return t0 + (min(len(data), pos + chunk) - 1) * tb
+
+
+def merge_collisions(emissions: list[tuple[float, bytes]], tb: float) -> list[tuple[float, bytearray]]:
+    """Combine emissions that overlap on the line (wired-AND of the overlapping bytes).
+
+    Args:
+        emissions: ``(start time [s], bytes)``; tb: time of one byte on the line [s].
+    Returns:
+        non-overlapping ``(start, bytes)`` segments in time order.
+    """
+    out: list[tuple[float, bytearray]] = []
+    for start, data in sorted(emissions, key=lambda e: e[0]):
+        if out:
+            s0, buf = out[-1]
+            end = s0 + len(buf) * tb
+            if tb > 0 and start < end - 0.5 * tb:
+                off = int(round((start - s0) / tb))
+                for i, b in enumerate(data):
+                    k = off + i
+                    if k < len(buf):
+                        buf[k] &= b
+                    else:
+                        buf.append(b)
+                continue
+        out.append((start, bytearray(data)))
+    return out
+
+
+def latency_chunks(t_first: float, tb: float, n: int, latency: float,
+                   usb_payload: int = 62) -> list[tuple[float, int, int]]:
+    """USB adapter latency timer: bytes arriving at ``t_first + j*tb`` are handed to the host in
+    chunks, when ``latency`` [s] has passed since the chunk's first byte or ``usb_payload`` bytes
+    are buffered. Returns ``(visible time, first index, count)``."""
+    chunks = []
+    j = 0
+    while j < n:
+        t_start = t_first + j * tb
+        flush = t_start + latency
+        last = j
+        while last + 1 < n and last + 1 - j < usb_payload and t_first + (last + 1) * tb <= flush:
+            last += 1
+        count = last - j + 1
+        t_vis = t_first + last * tb if count >= usb_payload else flush
+        chunks.append((t_vis, j, count))
+        j = last + 1
+    return chunks

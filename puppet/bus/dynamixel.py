@@ -1,0 +1,204 @@
+"""Dynamixel buses over ``dynamixel_sdk``: Protocol 2.0 (X, MX(2.0)) and Protocol 1.0 (AX).
+
+The SDK's packet handlers frame, stuff and checksum the packets; this module builds the instructions,
+collects status packets by ID itself (so a missing servo in a Sync Read costs only its own data), parses
+Fast Sync Read segments itself, and never uses ``GroupBulkRead`` (broken for Protocol 1.0) or the SDK's
+``readNByteTxRx`` helpers (``IndexError`` on an error status without parameters).
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import dynamixel_sdk as dxl
+
+from puppet.bus.base import Bus, RawReply
+from puppet.bus.onebyte import OneByteBus
+from puppet.bus.port import make_port_handler
+from puppet.bus.sdk import DYNAMIXEL_CODES, SdkCall
+from puppet.errors import BusOperationError
+from puppet.servos.models import ServoModel
+
+# Protocol 2.0 packet indices
+P2_ID, P2_LEN_L, P2_LEN_H, P2_INST, P2_ERR, P2_PARAM = 4, 5, 6, 7, 8, 8
+
+
+class DynamixelBus(Bus):
+    """Dynamixel Protocol 2.0 bus (see ``Bus`` for the arguments)."""
+
+    family = "dynamixel"
+    protocol = 2
+
+    def __init__(self, port: str, baud: int, models: Mapping[int, ServoModel] | None = None,
+                 timeout: float = 0.02, retries: int = 2, name: str = "bus") -> None:
+        super().__init__(port, baud, models, timeout, retries, name)
+        self._port = make_port_handler(dxl.PortHandler, port, baud, timeout)
+        self._ph = dxl.PacketHandler(2.0)
+        self._call = SdkCall(name, port, self._port, DYNAMIXEL_CODES, timeout)
+
+    def _close_port(self) -> None:
+        self._call("close", self._port.closePort)
+
+    def _txrx(self, what: str, sid: int, tx: list[int]) -> tuple[list[int], int]:
+        rx, result, error = self._call(what, self._ph.txRxPacket, self._port, tx)
+        self._call.check(f"{what} (servo {sid})", result)
+        self.counters.transactions += 1
+        self.counters.bytes_tx += len(tx)
+        if rx is None:
+            raise BusOperationError(f"bus {self.name!r}: {what} (servo {sid}): no status returned")
+        self.counters.bytes_rx += len(rx)
+        return rx, error
+
+    @staticmethod
+    def _length(rx: list[int]) -> int:
+        return rx[P2_LEN_L] | (rx[P2_LEN_H] << 8)
+
+    def _ping(self, sid: int) -> tuple[int, int | None]:
+        tx = [0] * 10
+        tx[P2_ID], tx[P2_LEN_L], tx[P2_INST] = sid, 3, dxl.INST_PING
+        rx, _ = self._txrx("ping", sid, tx)
+        if self._length(rx) < 7:
+            raise BusOperationError(f"bus {self.name!r}: ping (servo {sid}): short status")
+        return rx[P2_PARAM + 1] | (rx[P2_PARAM + 2] << 8), rx[P2_PARAM + 3]
+
+    def _read(self, sid: int, address: int, size: int) -> RawReply:
+        tx = [0] * 14
+        tx[P2_ID], tx[P2_LEN_L], tx[P2_INST] = sid, 7, dxl.INST_READ
+        tx[P2_PARAM:P2_PARAM + 4] = [address & 0xFF, address >> 8, size & 0xFF, size >> 8]
+        rx, error = self._txrx(f"read {size} bytes at {address}", sid, tx)
+        n = self._length(rx) - 4
+        data = bytes(rx[P2_PARAM + 1:P2_PARAM + 1 + min(n, size)])
+        if len(data) < size and not error:
+            raise BusOperationError(f"bus {self.name!r}: servo {sid}: short reply ({len(data)} of {size} "
+                                    f"bytes)")
+        return RawReply(data, error)
+
+    def _write(self, sid: int, address: int, data: bytes) -> int:
+        n = len(data)
+        tx = [0] * (n + 12)
+        tx[P2_ID], tx[P2_LEN_L], tx[P2_LEN_H], tx[P2_INST] = sid, (n + 5) & 0xFF, (n + 5) >> 8, dxl.INST_WRITE
+        tx[P2_PARAM], tx[P2_PARAM + 1] = address & 0xFF, address >> 8
+        tx[P2_PARAM + 2:P2_PARAM + 2 + n] = list(data)
+        _, error = self._txrx(f"write {n} bytes at {address}", sid, tx)
+        return error
+
+    def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
+        param: list[int] = []
+        for sid, b in data.items():
+            param.append(sid)
+            param.extend(b)
+        result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param,
+                            len(param))
+        self._call.check("sync write", result)
+        self.counters.transactions += 1
+        self.counters.bytes_tx += len(param) + 14
+
+    def _sync_read(self, address: int, size: int, ids: Sequence[int],
+                   fast: bool) -> tuple[dict[int, RawReply], dict[int, str]]:
+        ids = list(ids)
+        result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids), fast)
+        self._call.check("sync read", result)
+        self.counters.bytes_tx += len(ids) + 14
+        if fast:
+            return self._collect_fast(size, ids)
+        return self._collect("sync read", {sid: size for sid in ids})
+
+    def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
+        replies: dict[int, RawReply] = {}
+        pending = dict(sizes)
+        last = "no reply"
+        while pending:
+            rx, result = self._call(what, self._ph.rxPacket, self._port, False)
+            if result == DYNAMIXEL_CODES.timeout:
+                last = f"no reply within {1000 * self.timeout:.0f} ms"
+                break
+            if result != DYNAMIXEL_CODES.success:
+                self.counters.corrupt += 1
+                last = "corrupt reply"
+                if self._port.isPacketTimeout():
+                    break
+                continue
+            self.counters.bytes_rx += len(rx)
+            sid = rx[P2_ID]
+            if sid in pending:
+                size = pending.pop(sid)
+                n = self._length(rx) - 4
+                replies[sid] = RawReply(bytes(rx[P2_PARAM + 1:P2_PARAM + 1 + min(n, size)]), rx[P2_ERR])
+        self.counters.transactions += 1
+        if pending:
+            self.counters.timeouts += 1
+        return replies, {sid: last for sid in pending}
+
+    def _collect_fast(self, size: int, ids: list[int]) -> tuple[dict[int, RawReply], dict[int, str]]:
+        """One combined Fast Sync Read status (ID 0xFE): segments ERR ID DATA CRC, in any order."""
+        rx, result = self._call("fast sync read", self._ph.rxPacket, self._port, True)
+        self.counters.transactions += 1
+        if result != DYNAMIXEL_CODES.success or rx[P2_ID] != 0xFE:
+            why = "no reply" if result == DYNAMIXEL_CODES.timeout else "corrupt combined reply"
+            return {}, {sid: why for sid in ids}
+        self.counters.bytes_rx += len(rx)
+        replies: dict[int, RawReply] = {}
+        i = P2_PARAM
+        wanted = set(ids)
+        crc, done = 0, 0
+        while i + size + 4 <= len(rx):
+            sid, crc_at = rx[i + 1], i + 2 + size
+            # every segment carries the CRC of the packet so far (earlier CRCs included); the SDK checks
+            # only the last one. Running CRC: each byte is fed once.
+            crc = self._ph.updateCRC(crc, rx[done:crc_at], crc_at - done)
+            done = crc_at
+            crc_ok = crc == rx[crc_at] | (rx[crc_at + 1] << 8)
+            if crc_ok and sid in wanted and sid not in replies:
+                replies[sid] = RawReply(bytes(rx[i + 2:crc_at]), rx[i])
+            i += size + 4
+        return replies, {sid: "absent from the fast sync read reply" for sid in ids if sid not in replies}
+
+    def _bulk_read(self, items: Sequence[tuple[int, int, int]]) -> tuple[dict[int, RawReply], dict[int, str]]:
+        param: list[int] = []
+        for sid, address, size in items:
+            param += [sid, address & 0xFF, address >> 8, size & 0xFF, size >> 8]
+        result = self._call("bulk read", self._ph.bulkReadTx, self._port, param, len(param), False)
+        self._call.check("bulk read", result)
+        self.counters.bytes_tx += len(param) + 10
+        return self._collect("bulk read", {sid: size for sid, _, size in items})
+
+    def _reboot(self, sid: int) -> None:
+        result, error = self._call("reboot", self._ph.reboot, self._port, sid)
+        self._call.check(f"reboot (servo {sid})", result)
+        self.counters.transactions += 1
+        self._check_status(sid, error, "reboot")
+
+    def _broadcast_ping(self) -> dict[int, tuple[int, int | None]] | None:
+        found, result = self._call("broadcast ping", self._ph.broadcastPing, self._port)
+        self.counters.transactions += 1
+        if result == DYNAMIXEL_CODES.corrupt and not found:
+            return None  # garbled (e.g. collisions): fall back to pinging one ID at a time
+        return {int(i): (int(v[0]), int(v[1])) for i, v in (found or {}).items()}
+
+
+class Dynamixel1Bus(OneByteBus):
+    """Dynamixel Protocol 1.0 bus (AX). No Sync Read in the protocol; Bulk Read is sent with the packet
+    handler's own ``bulkReadTx`` (``GroupBulkRead`` raises ``TypeError`` on Protocol 1.0)."""
+
+    family = "dynamixel"
+    protocol = 1
+    model_address = 0
+    firmware_address = 2
+
+    def __init__(self, port: str, baud: int, models: Mapping[int, ServoModel] | None = None,
+                 timeout: float = 0.02, retries: int = 2, name: str = "bus") -> None:
+        super().__init__(port, baud, models, timeout, retries, name)
+        self._port = make_port_handler(dxl.PortHandler, port, baud, timeout)
+        self._ph = dxl.PacketHandler(1.0)
+        self._call = SdkCall(name, port, self._port, DYNAMIXEL_CODES, timeout)
+
+    def _close_port(self) -> None:
+        self._call("close", self._port.closePort)
+
+    def _bulk_read(self, items: Sequence[tuple[int, int, int]]) -> tuple[dict[int, RawReply], dict[int, str]]:
+        param: list[int] = []
+        for sid, address, size in items:
+            param += [size, sid, address]
+        result = self._call("bulk read", self._ph.bulkReadTx, self._port, param, len(param))
+        self._call.check("bulk read", result)
+        self.counters.bytes_tx += len(param) + 7
+        return self._collect("bulk read", {sid: size for sid, _, size in items})

@@ -1,0 +1,52 @@
+"""Feetech buses over ``scservo_sdk``: STS/SMS (little-endian) and SCS (big-endian).
+
+``scservo_sdk.PacketHandler(end)`` sets a module-global byte order, so two buses of different endianness in
+one process would silently corrupt each other. This backend never calls that factory nor the SDK's word
+helpers: it instantiates the byte-order-free ``protocol_packet_handler`` directly and encodes/decodes every
+multi-byte value itself (``puppet.servos.tables``), so STS and SCS buses coexist. The SDK's port only
+flushes output before a transmission; ours also discards stale input (a late reply would otherwise be
+parsed as the answer to the next instruction).
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import scservo_sdk as scs
+
+from puppet.bus.base import RawReply
+from puppet.bus.onebyte import OneByteBus
+from puppet.bus.port import make_port_handler
+from puppet.bus.sdk import SCSERVO_CODES, SdkCall
+from puppet.errors import BusError
+from puppet.servos.models import ServoModel
+
+
+class FeetechBus(OneByteBus):
+    """Feetech bus; ``protocol`` is ``sts`` (little-endian) or ``scs`` (big-endian). See ``Bus`` for the
+    other arguments."""
+
+    family = "feetech"
+    model_address = 3
+    firmware_address = 0
+
+    def __init__(self, port: str, baud: int, models: Mapping[int, ServoModel] | None = None,
+                 timeout: float = 0.02, retries: int = 2, name: str = "bus", protocol: str = "sts") -> None:
+        if protocol not in ("sts", "scs"):
+            raise BusError(f"bus {name!r}: unknown Feetech protocol {protocol!r} (valid choices: sts, scs)")
+        self.protocol = protocol
+        self.model_byte_order = "little" if protocol == "sts" else "big"
+        super().__init__(port, baud, models, timeout, retries, name)
+        self._port = make_port_handler(scs.PortHandler, port, baud, timeout)
+        self._ph = scs.protocol_packet_handler()   # not scs.PacketHandler(end): that flips a global
+        self._call = SdkCall(name, port, self._port, SCSERVO_CODES, timeout)
+
+    def _close_port(self) -> None:
+        self._call("close", self._port.closePort)
+
+    def _sync_read(self, address: int, size: int, ids: Sequence[int],
+                   fast: bool) -> tuple[dict[int, RawReply], dict[int, str]]:
+        ids = list(ids)
+        result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids))
+        self._call.check("sync read", result)
+        self.counters.bytes_tx += len(ids) + 8
+        return self._collect("sync read", {sid: size for sid in ids})

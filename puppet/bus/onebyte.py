@@ -1,0 +1,113 @@
+"""Primitives for the one-byte-length framing shared by Dynamixel Protocol 1.0 and Feetech
+(``FF FF ID LEN INST PARAMS CHK``), over the packet handler of either SDK (the Feetech SDK is a fork of the
+Dynamixel Protocol 1.0 handler: same method names and packet indices).
+
+The data bytes are taken from the raw status packet and decoded by ``puppet.servos.tables``, never with the
+SDKs' word helpers (scservo_sdk's depend on a process-wide byte-order switch).
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from puppet.bus.base import Bus, RawReply
+from puppet.errors import BusOperationError, BusTimeoutError
+
+PKT_ID, PKT_LENGTH, PKT_INSTRUCTION, PKT_ERROR, PKT_PARAMETER0 = 2, 3, 4, 4, 5
+INST_PING, INST_READ, INST_WRITE, INST_SYNC_READ, INST_SYNC_WRITE, INST_BULK_READ = 1, 2, 3, 0x82, 0x83, 0x92
+BROADCAST_ID = 0xFE
+
+
+class OneByteBus(Bus):
+    """Common primitives; subclasses set ``self._ph`` (packet handler), ``self._port`` and ``self._call``."""
+
+    _ph: object
+    _port: object
+    model_address: int = 0          # where the model number sits (Dynamixel 0, Feetech 3)
+    firmware_address: int | None = None
+    model_byte_order: str = "little"
+
+    def _txrx(self, what: str, sid: int, txpacket: list[int]) -> tuple[list[int], int]:
+        rx, result, error = self._call(what, self._ph.txRxPacket, self._port, txpacket)
+        self._call.check(f"{what} (servo {sid})", result)
+        self.counters.transactions += 1
+        self.counters.bytes_tx += len(txpacket)
+        if rx is None:
+            raise BusOperationError(f"bus {self.name!r}: {what} (servo {sid}): no status returned")
+        self.counters.bytes_rx += len(rx)
+        return rx, error
+
+    def _raw_read(self, sid: int, address: int, size: int) -> RawReply:
+        tx = [0] * 8
+        tx[PKT_ID], tx[PKT_LENGTH], tx[PKT_INSTRUCTION] = sid, 4, INST_READ
+        tx[PKT_PARAMETER0], tx[PKT_PARAMETER0 + 1] = address, size
+        rx, error = self._txrx(f"read {size} bytes at {address}", sid, tx)
+        n = rx[PKT_LENGTH] - 2
+        data = bytes(rx[PKT_PARAMETER0:PKT_PARAMETER0 + min(n, size)])
+        if len(data) < size and not error:
+            raise BusOperationError(f"bus {self.name!r}: servo {sid}: short reply ({len(data)} of {size} "
+                                    f"bytes)")
+        return RawReply(data, error)
+
+    def _read(self, sid: int, address: int, size: int) -> RawReply:
+        return self._raw_read(sid, address, size)
+
+    def _ping(self, sid: int) -> tuple[int, int | None]:
+        tx = [0] * 6
+        tx[PKT_ID], tx[PKT_LENGTH], tx[PKT_INSTRUCTION] = sid, 2, INST_PING
+        self._txrx("ping", sid, tx)
+        model = self._raw_read(sid, self.model_address, 2)
+        number = int.from_bytes(model.data[:2], self.model_byte_order)
+        firmware = None
+        if self.firmware_address is not None:
+            try:
+                firmware = self._raw_read(sid, self.firmware_address, 1).data[0]
+            except (BusTimeoutError, BusOperationError, IndexError):
+                firmware = None
+        return number, firmware
+
+    def _write(self, sid: int, address: int, data: bytes) -> int:
+        n = len(data)
+        tx = [0] * (n + 7)
+        tx[PKT_ID], tx[PKT_LENGTH], tx[PKT_INSTRUCTION] = sid, n + 3, INST_WRITE
+        tx[PKT_PARAMETER0] = address
+        tx[PKT_PARAMETER0 + 1:PKT_PARAMETER0 + 1 + n] = list(data)
+        _, error = self._txrx(f"write {n} bytes at {address}", sid, tx)
+        return error
+
+    def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
+        param: list[int] = []
+        for sid, b in data.items():
+            param.append(sid)
+            param.extend(b)
+        result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param, len(param))
+        self._call.check("sync write", result)
+        self.counters.transactions += 1
+        self.counters.bytes_tx += len(param) + 8
+
+    def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
+        """Read status packets until every ID in ``sizes`` answered or the timeout the SDK armed expires;
+        packets are attributed by their ID, so one missing servo does not cost the others' data."""
+        replies: dict[int, RawReply] = {}
+        pending = dict(sizes)
+        last = "no reply"
+        while pending:
+            rx, result = self._call(what, self._ph.rxPacket, self._port)
+            if result == self._call.codes.timeout:
+                last = f"no reply within {1000 * self.timeout:.0f} ms"
+                break
+            if result != self._call.codes.success:
+                self.counters.corrupt += 1
+                last = "corrupt reply"
+                if self._port.isPacketTimeout():
+                    break
+                continue
+            self.counters.bytes_rx += len(rx)
+            sid = rx[PKT_ID]
+            if sid in pending:
+                size = pending.pop(sid)
+                n = rx[PKT_LENGTH] - 2
+                replies[sid] = RawReply(bytes(rx[PKT_PARAMETER0:PKT_PARAMETER0 + min(n, size)]), rx[PKT_ERROR])
+        self.counters.transactions += 1
+        if pending:
+            self.counters.timeouts += 1
+        return replies, {sid: last for sid in pending}

@@ -1,0 +1,68 @@
+"""Containment of vendor-SDK failures: integer result codes and stray exceptions become ``PuppetError``s.
+
+Both SDKs raise builtin exceptions on some replies (``IndexError`` on an error status without parameters,
+``TypeError`` in Protocol 1.0 bulk read) and leave ``port.is_using`` stuck at True when an exception
+escapes, which makes every later call fail with "port busy". ``SdkCall`` clears that flag after every call
+and turns any exception into a ``BusOperationError`` naming the bus and the operation.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import serial
+
+from puppet.errors import BusOperationError, BusTimeoutError, PuppetError
+
+
+@dataclass(frozen=True)
+class ResultCodes:
+    """The integer result codes of one SDK."""
+
+    success: int
+    timeout: int
+    corrupt: int
+    busy: int
+
+
+DYNAMIXEL_CODES = ResultCodes(success=0, timeout=-3001, corrupt=-3002, busy=-1000)
+SCSERVO_CODES = ResultCodes(success=0, timeout=-6, corrupt=-7, busy=-1)
+
+
+class SdkCall:
+    """Runs SDK calls for one bus: guards exceptions and translates result codes."""
+
+    def __init__(self, bus_name: str, port_name: str, port_handler: Any, codes: ResultCodes,
+                 timeout: float) -> None:
+        self.bus_name, self.port_name = bus_name, port_name
+        self.port = port_handler
+        self.codes = codes
+        self.timeout = timeout
+
+    def __call__(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
+        """``fn(*args)``; any exception becomes ``BusOperationError``; ``port.is_using`` is always reset."""
+        try:
+            return fn(*args)
+        except PuppetError:
+            raise
+        except (serial.SerialException, OSError) as exc:
+            raise BusOperationError(f"bus {self.bus_name!r}: {what}: port {self.port_name} failed: "
+                                    f"{exc}") from None
+        except Exception as exc:  # the SDKs' own bugs (IndexError, TypeError, ...)
+            raise BusOperationError(f"bus {self.bus_name!r}: {what}: vendor SDK failed "
+                                    f"({type(exc).__name__}: {exc})") from None
+        finally:
+            self.port.is_using = False
+
+    def check(self, what: str, result: int) -> None:
+        """Raise for a non-success result code."""
+        if result == self.codes.success:
+            return
+        if result == self.codes.timeout:
+            raise BusTimeoutError(f"bus {self.bus_name!r}: {what}: no reply within "
+                                  f"{1000 * self.timeout:.0f} ms")
+        if result == self.codes.corrupt:
+            raise BusOperationError(f"bus {self.bus_name!r}: {what}: corrupt reply (bad CRC/checksum or "
+                                    f"truncated)")
+        raise BusOperationError(f"bus {self.bus_name!r}: {what}: SDK result {result}")

@@ -1,0 +1,309 @@
+"""Bus sub-commands: scan, torque, pose, calibrate, monitor, sim."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+from puppet.errors import BusError, ConfigError
+
+#: scan protocol names -> (driver, protocol)
+SCAN_PROTOCOLS = {"dxl2": ("dynamixel", 2), "dxl1": ("dynamixel", 1), "sts": ("feetech", "sts"),
+                  "scs": ("feetech", "scs")}
+DEFAULT_BAUDS = [1000000, 57600, 115200, 2000000, 3000000, 4000000, 500000]
+
+
+def _ids(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                a, b = part.split("-", 1)
+                out.extend(range(int(a), int(b) + 1))
+            elif part:
+                out.append(int(part))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad ID list {text!r} (e.g. 1-6,10)") from None
+    if any(not 0 <= i <= 253 for i in out):
+        raise argparse.ArgumentTypeError(f"IDs must be in 0..253, got {text!r}")
+    return out
+
+
+def _port_arg(text: str | None) -> Any:
+    """``--port`` value: a device/URL, or ``bus=port,bus=port`` for several buses."""
+    if text is None:
+        return None
+    if "=" in text and "://" not in text.split("=", 1)[0]:
+        return dict(item.split("=", 1) for item in text.split(","))
+    return text
+
+
+def _load(path: str):
+    from puppet.rig.loader import load_rig
+    return load_rig(path)
+
+
+def _print_diagnostics(live) -> None:
+    for d in live.diagnostics:
+        print(f"warning: {d}", file=sys.stderr)
+
+
+# ---------------------------------------------------------------------------------------------- scan
+def cmd_scan(args: argparse.Namespace) -> int:
+    from puppet.bus import open_bus
+    from puppet.bus.port import latency_warning
+    warning = latency_warning(args.port)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    found: dict[tuple[int, int, str], Any] = {}
+    protocols = args.protocol or list(SCAN_PROTOCOLS)
+    if "sts" in protocols and "scs" in protocols:
+        protocols = [p for p in protocols if p != "scs"]   # same pings; the model number tells SCS apart
+    for proto in protocols:
+        driver, protocol = SCAN_PROTOCOLS[proto]
+        for baud in args.baud or DEFAULT_BAUDS:
+            try:
+                bus = open_bus(driver, protocol, args.port, baud, timeout=args.timeout, retries=0, name="scan")
+            except BusError as exc:
+                if "not supported" in str(exc):
+                    continue
+                raise
+            try:
+                results = bus.scan(args.ids)
+            finally:
+                bus.close()
+            for r in results:
+                if driver == "feetech" and r.model is None:
+                    r = _other_byte_order(r)
+                framing = "p2" if protocol == 2 else "p1"
+                key = (baud, r.id, framing)
+                # Dynamixel 1.0, STS and SCS share one framing, so each answers the others' pings: keep the
+                # reading whose model number is known
+                if key not in found or (found[key].model is None and r.model is not None):
+                    found[key] = r
+    if not found:
+        print(f"no servos found on {args.port}")
+        return 1
+    print(f"{'protocol':<9} {'baud':>8} {'id':>4}  {'model':<12} {'number':>6} {'firmware':>8}")
+    for (baud, sid, _), r in sorted(found.items()):
+        print(f"{str(r.protocol):<9} {baud:>8} {sid:>4}  {r.model or '?':<12} {r.model_number:>6} "
+              f"{'' if r.firmware is None else r.firmware:>8}")
+    return 0
+
+
+def _other_byte_order(r: Any) -> Any:
+    """A Feetech ping result whose model number is unknown, re-read in the other byte order (STS <-> SCS)."""
+    from dataclasses import replace
+
+    from puppet.bus.base import models_by_number
+    swapped = int.from_bytes(r.model_number.to_bytes(2, "little"), "big")
+    for proto in ("sts", "scs"):
+        model = models_by_number(proto).get(swapped)
+        if model is not None:
+            return replace(r, model_number=swapped, model=model.name, protocol=proto)
+    return r
+
+
+# ---------------------------------------------------------------------------------------------- torque
+def cmd_torque(args: argparse.Namespace) -> int:
+    from puppet.runtime import connect
+    rig = _load(args.rig)
+    live = connect(rig, _port_arg(args.port))
+    try:
+        _print_diagnostics(live)
+        if args.state == "on":
+            live.torque(True, watchdog=False)   # holds where it is: goal = present position first
+        else:
+            live.torque(False)
+    finally:
+        live.close(run_exit=False)
+    print(f"torque {args.state}: {', '.join(rig.servos)}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- pose
+def cmd_pose(args: argparse.Namespace) -> int:
+    from puppet.runtime import connect
+    rig = _load(args.rig)
+    if args.name not in rig.poses:
+        from puppet.errors import UnknownNameError
+        raise UnknownNameError("pose", args.name, rig.poses)
+    with connect(rig, _port_arg(args.port), timing=args.timing) as live:
+        _print_diagnostics(live)
+        stats = live.move_to(live.pose(args.name), args.duration)
+        print(f"pose {args.name}: {stats.frames} frames in {stats.duration:.2f} s "
+              f"({stats.rate:.0f} Hz), deadline misses {stats.deadline_misses}")
+        for dof, v in sorted(stats.positions.items()):
+            print(f"  {dof:<16} {v:+.4f}")
+        if stats.servo_errors:
+            print(f"servo errors: {stats.servo_errors}", file=sys.stderr)
+        if args.hold:
+            print(f"holding pose {args.name}" + (" until Ctrl-C" if args.hold < 0 else f" for {args.hold} s"),
+                  flush=True)
+            end = None if args.hold < 0 else live.now() + args.hold
+            while end is None or live.now() < end:
+                live.read_positions(strict=False)
+                time.sleep(0.05)
+    for k, v in live.errors.items():
+        print(f"warning: {k}: {v}", file=sys.stderr)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- calibrate
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from puppet.calibration import OFFSET_REGISTERS, calibrate, write_calibration
+    from puppet.rig.loader import load_rig
+    from puppet.runtime import connect
+    rig = load_rig(args.rig, calibration=False)
+    if args.direction is None:
+        args.direction = "keep" if args.yes else "detect"
+    dofs = args.dof or None
+    live = connect(rig, _port_arg(args.port))
+    try:
+        _print_diagnostics(live)
+        live.torque(False)
+
+        def read_ticks() -> dict[str, int]:
+            out = {}
+            for dof, s in rig.servos.items():
+                out[dof] = live.buses[s.bus].read(s.id, "present_position")
+            return out
+
+        def step(name: str, text: str) -> None:
+            print(f"[{name}] {text}", flush=True)
+            if not args.yes:
+                input("press Enter when ready ")
+
+        def read_offset(dof: str) -> int:
+            s = rig.servos[dof]
+            return live.buses[s.bus].read(s.id, OFFSET_REGISTERS[s.model.protocol][0])
+
+        def write_offset(dof: str, value: int) -> None:
+            s = rig.servos[dof]
+            live.buses[s.bus].write(s.id, OFFSET_REGISTERS[s.model.protocol][0], value)
+
+        has_offset = {d for d, s in rig.servos.items() if s.model.protocol in OFFSET_REGISTERS}
+        result = calibrate(rig, read_ticks, step, detect_direction=args.direction == "detect", dofs=dofs,
+                           read_offset=read_offset if has_offset and not args.no_offset else None,
+                           write_offset=write_offset if has_offset and not args.no_offset else None)
+    finally:
+        live.close(run_exit=False)
+    for dof, why in result.problems.items():
+        print(f"{'warning' if dof in result.entries else 'error'}: {dof}: {why}", file=sys.stderr)
+    for dof, value in result.offsets.items():
+        print(f"{dof}: offset register set to {value} so the travel does not cross the seam")
+    if result.entries:
+        path = write_calibration(args.rig, result.entries)
+        for dof, e in result.entries.items():
+            print(f"  {dof:<16} zero {e['zero']:>5}  direction {e['direction']:+d}")
+        print(f"wrote {path}")
+    failed = [d for d in result.problems if d not in result.entries]
+    return 2 if failed else 0
+
+
+# ---------------------------------------------------------------------------------------------- monitor
+def _fmt(v: Any, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def cmd_monitor(args: argparse.Namespace) -> int:
+    from puppet.runtime import connect
+    rig = _load(args.rig)
+    live = connect(rig, _port_arg(args.port))
+    interactive = sys.stdout.isatty() and not args.count
+    n = 0
+    try:
+        _print_diagnostics(live)
+        while True:
+            rows = live.status()
+            if interactive:
+                print("\x1b[H\x1b[2J", end="")
+            print(f"{'dof':<16} {'bus':<6} {'id':>3} {'pos [deg|m]':>11} {'ticks':>6} {'load':>6} {'temp':>5} "
+                  f"{'volt':>5}  error")
+            for dof, s in rig.servos.items():
+                r = rows.get(dof, {})
+                pos = r.get("position")
+                if pos is not None and rig.skeleton.dofs[list(rig.skeleton.dof_names).index(dof)].kind == "rotation":
+                    pos = pos * 57.29577951308232
+                print(f"{dof:<16} {s.bus:<6} {s.id:>3} {_fmt(pos, '11.2f')} {_fmt(r.get('ticks'), '6d')} "
+                      f"{_fmt(r.get('load'), '6d')} {_fmt(r.get('temperature'), '5d')} "
+                      f"{_fmt(r.get('voltage'), '5.1f')}  {r.get('error', '')}", flush=True)
+            n += 1
+            if args.count and n >= args.count:
+                break
+            time.sleep(1.0 / args.rate)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        live.close(run_exit=False)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- sim
+def cmd_sim(args: argparse.Namespace) -> int:
+    from puppet.simulator import serve_bus
+    rig = _load(args.rig)
+    bus = args.bus
+    if bus is None:
+        if len(rig.buses) != 1:
+            raise ConfigError(args.rig, "buses", "the rig has several buses: choose one with --bus",
+                              list(rig.buses))
+        bus = next(iter(rig.buses))
+    return serve_bus(rig, bus, timing=args.timing, log=args.log)
+
+
+# ---------------------------------------------------------------------------------------------- register
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add scan, torque, pose, calibrate, monitor and sim."""
+    p = subparsers.add_parser("scan", help="find servos on a port across baud rates and protocols")
+    p.add_argument("--port", required=True, help="device path or URL (socket://host:port)")
+    p.add_argument("--baud", type=int, action="append", help=f"baud rate (repeatable; default {DEFAULT_BAUDS})")
+    p.add_argument("--protocol", action="append", choices=list(SCAN_PROTOCOLS),
+                   help="protocol (repeatable; default all)")
+    p.add_argument("--ids", type=_ids, default=None,
+                   help="IDs to ping, e.g. 1-20 (default: broadcast ping on Dynamixel 2.0, else 0-252)")
+    p.add_argument("--timeout", type=float, default=0.01, help="reply timeout per ping [s] (default 0.01)")
+    p.set_defaults(func=cmd_scan)
+
+    p = subparsers.add_parser("torque", help="switch torque on (holding the present position) or off")
+    p.add_argument("rig")
+    p.add_argument("state", choices=["on", "off"])
+    p.add_argument("--port", help="device/URL, or bus=port,... (default: the rig's ports, else the simulator)")
+    p.set_defaults(func=cmd_torque)
+
+    p = subparsers.add_parser("pose", help="ramp smoothly to a named pose (no --port: the simulator)")
+    p.add_argument("rig")
+    p.add_argument("name")
+    p.add_argument("--port", help="device/URL, or bus=port,... (default: the rig's ports, else the simulator)")
+    p.add_argument("--duration", type=float, default=2.0, help="ramp time [s] (lengthened to respect limits)")
+    p.add_argument("--hold", type=float, default=0.0, help="hold the pose this long [s] before the exit "
+                   "sequence (-1: until Ctrl-C)")
+    p.add_argument("--timing", choices=["instant", "realistic"], default="instant", help="simulator timing")
+    p.set_defaults(func=cmd_pose)
+
+    p = subparsers.add_parser("calibrate", help="zero and direction per joint, written beside the rig")
+    p.add_argument("rig")
+    p.add_argument("--port", required=True, help="device/URL, or bus=port,...")
+    p.add_argument("--yes", action="store_true", help="do not wait for Enter between steps (scripted use)")
+    p.add_argument("--direction", choices=["detect", "keep"], default=None,
+                   help="detect direction by a hand move (default), or keep the rig's (default with --yes)")
+    p.add_argument("--dof", action="append", help="calibrate only this DoF (repeatable)")
+    p.add_argument("--no-offset", action="store_true",
+                   help="never write the servo's offset register to move the travel off the seam")
+    p.set_defaults(func=cmd_calibrate, direction=None)
+
+    p = subparsers.add_parser("monitor", help="live table of positions, loads, temperatures and errors")
+    p.add_argument("rig")
+    p.add_argument("--port", help="device/URL, or bus=port,... (default: the rig's ports, else the simulator)")
+    p.add_argument("--rate", type=float, default=5.0, help="refresh rate [Hz]")
+    p.add_argument("--count", type=int, default=0, help="print this many tables, then exit (0: until Ctrl-C)")
+    p.set_defaults(func=cmd_monitor)
+
+    p = subparsers.add_parser("sim", help="serve a rig bus's simulated servos on a pty")
+    p.add_argument("rig")
+    p.add_argument("--bus", help="which bus (needed when the rig has several)")
+    p.add_argument("--timing", choices=["instant", "realistic"], default="instant")
+    p.add_argument("--log", help="JSON-lines traffic log")
+    p.set_defaults(func=cmd_sim)

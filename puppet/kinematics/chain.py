@@ -1,0 +1,136 @@
+"""Compiled evaluation of some frames of a skeleton: the hot path of FK, Jacobians and IK.
+
+A skeleton is compiled (see ``Skeleton``) into *links*: each DoF is a link whose internal frame has the
+DoF's axis as its local z (so its motion is ``Rz(q)`` or ``Trans(0, 0, q)``), each joint and effector
+frame is a fixed link. A ``Chain`` keeps only what a set of frames needs: the DoF links among their
+ancestors and the frames themselves; fixed links in between are folded into constant transforms.
+Evaluating it is one vectorised pass for the local transforms and one 4x4 product per kept link.
+"""
+from __future__ import annotations
+
+import threading
+from collections.abc import Sequence
+
+import numpy as np
+
+KIND_FIXED, KIND_ROT, KIND_TRANS = 0, 1, 2
+
+
+class Chain:
+    """The links that a set of frames depends on, ready to evaluate.
+
+    Args:
+        parent: global link -> parent link (-1 for the world); links are in topological order.
+        P: global link -> constant 4x4 transform (before the link's own motion).
+        kind: global link -> KIND_FIXED, KIND_ROT or KIND_TRANS.
+        dof: global link -> DoF index (-1 for fixed links).
+        frames: the frame names (for reference).
+        frame_links: global link of each frame.
+
+    Attributes:
+        dofs: global indices of the DoFs that move at least one frame (ascending); the chain's own
+            state vector ``qk`` holds their values in this order.
+        rot: per chain DoF, True for rotations.
+        frame_index: per frame, its link index in the chain.
+        dof_index: per chain DoF, its link index in the chain.
+        mask: (frames x chain DoFs) bool, True where the DoF moves the frame.
+    """
+
+    def __init__(self, parent: Sequence[int], P: np.ndarray, kind: Sequence[int], dof: Sequence[int],
+                 frames: Sequence[str], frame_links: Sequence[int]) -> None:
+        self.frames = tuple(frames)
+        self.cache: dict[str, dict] = {}          # per-chain caches of the solvers built on it
+        self._buffers = threading.local()
+        needed: set[int] = set()
+        for fl in frame_links:
+            i = fl
+            while i >= 0 and i not in needed:
+                needed.add(i)
+                i = parent[i]
+        keep = sorted(i for i in needed if kind[i] != KIND_FIXED or i in set(frame_links))
+        local = {g: k for k, g in enumerate(keep)}
+        par, mats = [], []
+        for g in keep:
+            M = P[g]
+            i = parent[g]
+            while i >= 0 and i not in local:      # fold skipped fixed links
+                M = P[i] @ M
+                i = parent[i]
+            par.append(local[i] if i >= 0 else -1)
+            mats.append(M)
+        self.n_links = len(keep)
+        self.parent = par
+        self.P = np.array(mats).reshape(len(keep), 4, 4)
+        self.order = list(enumerate(par))
+        dof_links = [k for k, g in enumerate(keep) if kind[g] != KIND_FIXED]
+        order = np.argsort([dof[keep[k]] for k in dof_links], kind="stable")
+        self.dof_index = np.array(dof_links, dtype=int)[order]
+        self.dofs = np.array([dof[keep[k]] for k in self.dof_index], dtype=int)
+        self.rot = np.array([kind[keep[k]] == KIND_ROT for k in self.dof_index], dtype=bool)
+        self.k = len(self.dofs)
+        self.frame_index = np.array([local[fl] for fl in frame_links], dtype=int)
+        # ancestor mask
+        anc: list[set[int]] = []
+        for k, p in enumerate(par):
+            anc.append({k} | (anc[p] if p >= 0 else set()))
+        self.mask = np.array([[d in anc[f] for d in self.dof_index] for f in self.frame_index],
+                             dtype=bool).reshape(len(self.frame_index), self.k)
+        # vectorised local motion
+        chain_dof = {int(k): j for j, k in enumerate(self.dof_index)}
+        rot_links = [k for k in self.dof_index if kind[keep[k]] == KIND_ROT]
+        trans_links = [k for k in self.dof_index if kind[keep[k]] == KIND_TRANS]
+        self.rot_links = np.array(rot_links, dtype=int)
+        self.rot_k = np.array([chain_dof[int(k)] for k in rot_links], dtype=int)
+        c0 = self.P[self.rot_links, :3, 0]
+        c1 = self.P[self.rot_links, :3, 1]
+        self.rot_cos = np.concatenate((c0, c1), axis=1)            # (r, 6): columns 0, 1 times cos
+        self.rot_sin = np.concatenate((c1, -c0), axis=1)           # (r, 6): ... plus these times sin
+        flat = np.arange(self.n_links * 16).reshape(self.n_links, 4, 4)
+        self.rot_flat = np.concatenate((flat[self.rot_links, :3, 0], flat[self.rot_links, :3, 1]),
+                                       axis=1).ravel()
+        self.trans_links = np.array(trans_links, dtype=int)
+        self.trans_k = np.array([chain_dof[int(k)] for k in trans_links], dtype=int)
+        self.trans_p = self.P[self.trans_links, :3, 3].copy()
+        self.trans_z = self.P[self.trans_links, :3, 2].copy()
+        self.has_rot = len(rot_links) > 0
+        self.rot_all = bool(np.array_equal(self.rot_k, np.arange(self.k)))   # every chain DoF rotates
+        self.has_trans = len(trans_links) > 0
+
+    def forward(self, qk: np.ndarray) -> np.ndarray:
+        """World 4x4 transforms of the chain's links (m, 4, 4) for the chain DoF values ``qk``."""
+        buf = self._buffers.__dict__.get("b")
+        if buf is None:               # per-thread scratch arrays and their per-link views, made once
+            T = self.P.copy()         # entries not rewritten below stay equal to P
+            W = np.empty_like(self.P)
+            steps = [(W[i], W[p] if p >= 0 else None, T[i]) for i, p in self.order]
+            buf = self._buffers.b = (T, W, T.reshape(-1), steps)
+        T, W, Tflat, steps = buf
+        if self.has_rot:
+            a = qk if self.rot_all else qk[self.rot_k]
+            Tflat[self.rot_flat] = (np.cos(a)[:, None] * self.rot_cos + np.sin(a)[:, None] * self.rot_sin).ravel()
+        if self.has_trans:
+            T[self.trans_links, :3, 3] = self.trans_p + qk[self.trans_k][:, None] * self.trans_z
+        dot, copyto = np.dot, np.copyto
+        for w, wp, t in steps:
+            if wp is None:
+                copyto(w, t)
+            else:
+                dot(wp, t, out=w)
+        return W.copy()
+
+    def axes(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World axes (k, 3) and axis origins (k, 3) [m] of the chain DoFs."""
+        Wd = W[self.dof_index]
+        return Wd[:, :3, 2], Wd[:, :3, 3]
+
+    def linear_columns(self, z: np.ndarray, o: np.ndarray, p: np.ndarray, frame: int) -> np.ndarray:
+        """Linear Jacobian block (3, k) of a chain frame at position ``p`` [m]: z x (p - o) or z."""
+        r = p - o
+        zx, zy, zz = z[:, 0], z[:, 1], z[:, 2]
+        rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
+        lin = np.where(self.rot, np.array((zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx)), z.T)
+        return lin * self.mask[frame]
+
+    def angular_columns(self, z: np.ndarray, frame: int) -> np.ndarray:
+        """Angular Jacobian block (3, k) of a chain frame: z for rotations, 0 for translations."""
+        return z.T * (self.mask[frame] & self.rot)

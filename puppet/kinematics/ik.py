@@ -1,0 +1,525 @@
+"""Multi-effector inverse kinematics: damped least squares on an SVD, with limits and a rest-pose pull.
+
+``solve_ik(skeleton, targets, q0=None, **options) -> IKResult``
+
+Method (Levenberg-Marquardt flavoured damped least squares):
+    1. Stack the weighted residuals of all targets: position ``w (p* - p)`` [m] and, for pose targets,
+       orientation ``w * orientation_weight * log(R* R^T)`` [rad, world frame]; the Jacobian rows alike.
+    2. Active set: DoFs on a limit whose gradient points outwards (and DoFs with lower == upper) are
+       taken out of the step; a rotation whose range spans a full turn wraps around instead.
+    3. Step ``dq = V diag(s / (s^2 + (lambda s_max)^2)) U^T e`` from the SVD of the active Jacobian (no
+       normal equations, no explicit inverse), plus ``(I - J+ J) k (rest - q)`` while far from the goal
+       (at most half as long as the task step), scaled so that no DoF moves more than ``max_step``;
+       every iterate is clipped into the joint limits.
+    4. Accept the step if the weighted error decreased (lambda halves); otherwise drop the null-space
+       term, then grow lambda 4x and retry. The first lambda is small when the expected step is short.
+    5. When an attempt stalls (the worst relative error stops shrinking, lambda saturates or the budget
+       is spent), restart from a seeded random q inside the limits, on odd restarts only for the DoFs that
+       move the targets still missed; keep the best attempt.
+
+DoFs that move none of the targets are left at their ``q0`` value.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from puppet.errors import KinematicsError, UnknownNameError
+from puppet.kinematics.chain import Chain
+from puppet.kinematics.skeleton import Skeleton
+from puppet.kinematics.transforms import _log3, is_rotation
+
+__all__ = ["solve_ik", "IKResult", "IKOptions", "TargetResidual"]
+
+
+@dataclass(frozen=True)
+class IKOptions:
+    """Options of ``solve_ik`` (pass them as keyword arguments).
+
+    Attributes:
+        weights: target name -> weight (default 1.0 each); a higher weight wins when targets conflict.
+        orientation_weight: scale of orientation residuals against position residuals [m/rad].
+        position_tolerance: convergence threshold on every position error [m].
+        orientation_tolerance: convergence threshold on every orientation error [rad].
+        max_iterations: linearisations per attempt (the first attempt and each restart).
+        restarts: how many random restarts may follow a stalled first attempt.
+        damping: initial damping lambda, relative to the largest singular value of the weighted Jacobian
+            (so it does not depend on the rig's size); adapted on the way (Levenberg-Marquardt).
+        max_step: largest change of any DoF per iteration [rad or m].
+        null_space_gain: fraction of ``rest - q`` added per iteration in the null space (0 disables).
+        rest: the q the null space pulls toward [rad or m] (default ``skeleton.rest``).
+        seed: seed of the restart generator (results are deterministic for a given seed).
+    """
+
+    weights: Mapping[str, float] | None = None
+    orientation_weight: float = 0.2
+    position_tolerance: float = 1e-4
+    orientation_tolerance: float = 1e-3
+    max_iterations: int = 100
+    restarts: int = 20
+    damping: float = 0.5
+    max_step: float = 2.0
+    null_space_gain: float = 0.1
+    rest: npt.ArrayLike | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("orientation_weight", "position_tolerance", "orientation_tolerance", "damping",
+                     "max_step", "null_space_gain"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
+                raise KinematicsError(f"IK option {name}: expected a finite number >= 0, got {v!r}")
+        for name in ("position_tolerance", "orientation_tolerance", "max_step"):
+            if getattr(self, name) <= 0:
+                raise KinematicsError(f"IK option {name}: must be > 0, got {getattr(self, name)!r}")
+        for name in ("max_iterations", "restarts", "seed"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 0:
+                raise KinematicsError(f"IK option {name}: expected an integer >= 0, got {v!r}")
+
+
+_OPTION_NAMES = [f.name for f in fields(IKOptions)]
+
+
+@dataclass(frozen=True)
+class TargetResidual:
+    """How far one target is from its goal at the solution.
+
+    Attributes:
+        kind: ``"position"`` or ``"pose"``.
+        position_error: distance [m] between the frame's origin and the target position.
+        orientation_error: geodesic angle [rad] to the target orientation (0.0 for position targets).
+        position: the frame's world position reached [m].
+    """
+
+    kind: str
+    position_error: float
+    orientation_error: float
+    position: np.ndarray
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """The outcome of ``solve_ik``.
+
+    Attributes:
+        q: the solution [rad or m] in ``dof_names`` order, always within the joint limits.
+        converged: every target met its tolerances.
+        position_error: max position error over the targets [m].
+        orientation_error: max orientation error over the pose targets [rad] (0.0 if there are none).
+        iterations: linearisations used, summed over all attempts.
+        restarts: random restarts used.
+        residuals: target name -> TargetResidual.
+        dof_names: names of the entries of q.
+    """
+
+    q: np.ndarray
+    converged: bool
+    position_error: float
+    orientation_error: float
+    iterations: int
+    restarts: int
+    residuals: dict[str, TargetResidual] = field(default_factory=dict)
+    dof_names: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict[str, float]:
+        """The solution as DoF name -> value [rad or m]."""
+        return dict(zip(self.dof_names, (float(v) for v in self.q)))
+
+
+@dataclass
+class _Problem:
+    chain: Chain
+    pose: np.ndarray                 # (t,) bool: pose target?
+    positions: np.ndarray            # (t, 3) target positions [m]
+    rotations: np.ndarray            # (t_pose, 3, 3) target rotations of the pose targets
+    wp: np.ndarray                   # (t,) position weights
+    wo: np.ndarray                   # (t_pose,) orientation weights (weight * orientation_weight)
+
+
+def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opts: IKOptions) -> _Problem:
+    if not isinstance(targets, Mapping):
+        raise KinematicsError(f"targets: expected a mapping frame name -> 3-vector or 4x4, got "
+                              f"{type(targets).__name__}")
+    if not targets:
+        raise KinematicsError("targets: empty; give at least one frame name -> 3-vector or 4x4 "
+                              f"(frames: {', '.join(skeleton.frame_names)})")
+    if opts.weights is not None and not isinstance(opts.weights, Mapping):
+        raise KinematicsError(f"IK option weights: expected a mapping target name -> weight, got "
+                              f"{type(opts.weights).__name__}")
+    weights = dict(opts.weights or {})
+    for name in weights:
+        if name not in targets:
+            raise UnknownNameError("weighted target", str(name), list(targets))
+    names = list(targets)
+    chain = skeleton.chain(names)  # raises UnknownNameError listing the frames
+    pose, rots, poss, wp, wo = [], [], [], [], []
+    for name in names:
+        try:
+            a = np.asarray(targets[name], dtype=float)
+        except (TypeError, ValueError):
+            raise KinematicsError(f"target {name!r}: not numeric: {targets[name]!r}") from None
+        if not np.isfinite(a).all():
+            raise KinematicsError(f"target {name!r}: contains NaN or inf")
+        w = weights.get(name, 1.0)
+        if not isinstance(w, (int, float)) or isinstance(w, bool) or not math.isfinite(w) or w <= 0:
+            raise KinematicsError(f"weight of target {name!r}: expected a finite number > 0, got {w!r}")
+        if a.shape == (3,):
+            pose.append(False)
+            poss.append(a)
+        elif a.shape == (4, 4):
+            if not np.allclose(a[3], [0, 0, 0, 1]) or not is_rotation(a[:3, :3], 1e-5):
+                raise KinematicsError(f"target {name!r}: a 4x4 target must be a rigid transform "
+                                      "(rotation block orthonormal with det +1, last row 0 0 0 1)")
+            pose.append(True)
+            rots.append(a[:3, :3])
+            poss.append(a[:3, 3])
+            wo.append(float(w) * opts.orientation_weight)
+        else:
+            raise KinematicsError(f"target {name!r}: expected a 3-vector (position) or a 4x4 transform "
+                                  f"(pose), got shape {a.shape}")
+        wp.append(float(w))
+    return _Problem(chain, np.array(pose, dtype=bool), np.array(poss),
+                    np.array(rots).reshape(len(rots), 3, 3), np.array(wp), np.array(wo))
+
+
+class _Static:
+    """Per (chain, target kinds, weights) data of the solver, cached on the chain."""
+
+    def __init__(self, sk: Skeleton, pb: _Problem) -> None:
+        ch = pb.chain
+        self.lo = sk.lower[ch.dofs]
+        self.hi = sk.upper[ch.dofs]
+        self.rot = ch.rot
+        self.trans = ~ch.rot
+        self.any_trans = bool(self.trans.any())
+        # a rotation whose range spans a full turn wraps around instead of stopping at its limit
+        self.wrap = ch.rot & (self.hi - self.lo >= 2 * math.pi - 1e-9)
+        self.any_wrap = bool(self.wrap.any())
+        self.pinned = (self.hi - self.lo <= 1e-12) & ~self.wrap
+        self.fi = ch.frame_index
+        self.pose_fi = ch.frame_index[pb.pose]
+        self.n_pose = int(pb.pose.sum())
+        self.t = len(ch.frame_index)
+        self.m = 3 * self.t + 3 * self.n_pose
+        self.lin_scale = (ch.mask * pb.wp[:, None])[:, None, :]                       # (t, 1, k)
+        self.ang_scale = ((ch.mask[pb.pose] & ch.rot) * pb.wo[:, None])[:, None, :]   # (tp, 1, k)
+        self.wp_col = pb.wp[:, None]
+        self.unit_wp = bool(np.all(pb.wp == 1.0))
+        self.scale_lin = not (self.unit_wp and ch.mask.all())
+        # flat indices into the (links, 4, 4) transforms: axes z, origins o of the DoF links, frame
+        # positions p, in the component orders (y, z, x) and (z, x, y) used by the cross product
+        di, fi = ch.dof_index, ch.frame_index
+        yzx, zxy = np.array([1, 2, 0]), np.array([2, 0, 1])
+        z_of = lambda comp: di[None, :] * 16 + comp[:, None] * 4 + 2         # noqa: E731  (3, k)
+        o_of = lambda comp: di[None, :] * 16 + comp[:, None] * 4 + 3         # noqa: E731
+        p_of = lambda comp: (fi[:, None] * 16 + comp[None, :] * 4 + 3)[:, :, None]   # noqa: E731  (t, 3, 1)
+        self.g_z = np.stack((z_of(yzx), z_of(zxy)))[:, None]                 # (2, 1, 3, k)
+        self.g_o = np.stack((o_of(zxy), o_of(yzx)))[:, None]                 # (2, 1, 3, k)
+        self.g_p = np.stack((p_of(zxy), p_of(yzx)))                          # (2, t, 3, 1)
+        self.g_axis = z_of(np.arange(3))                                     # (3, k)
+        self.g_pos = fi[:, None] * 16 + np.arange(3)[None, :] * 4 + 3        # (t, 3)
+
+
+class _Attempt(NamedTuple):
+    q: np.ndarray          # chain DoF values
+    W: np.ndarray          # chain link transforms at q
+    cost: float            # squared norm of the weighted residual
+    perr: np.ndarray       # (t,) [m]
+    oerr: np.ndarray       # (t_pose,) [rad]
+    iterations: int
+    converged: bool
+
+
+class _Solver:
+    """One IK problem on one chain: residuals, Jacobians and the damped least-squares iteration.
+
+    The state is the chain's DoF vector ``qk`` (only the DoFs that move a target).
+    """
+
+    def __init__(self, sk: Skeleton, pb: _Problem, opts: IKOptions, rest: np.ndarray) -> None:
+        ch = pb.chain
+        key = (tuple(pb.pose), tuple(pb.wp), tuple(pb.wo))
+        cache = ch.cache.setdefault("ik", {})
+        st = cache.get(key)
+        if st is None:
+            if len(cache) > 64:
+                cache.clear()
+            st = cache[key] = _Static(sk, pb)
+        self.__dict__.update(st.__dict__)
+        self.pb, self.opts, self.chain = pb, opts, ch
+        self.rest = rest[ch.dofs]
+        self.ptol, self.otol = opts.position_tolerance, opts.orientation_tolerance
+
+    def residual(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted residual e (m,), position errors (t,) [m], orientation errors (t_pose,) [rad]."""
+        pb = self.pb
+        dP = pb.positions - W.reshape(-1)[self.g_pos]
+        perr = np.sqrt((dP * dP).sum(axis=1))
+        ep = dP.ravel() if self.unit_wp else (dP * self.wp_col).ravel()
+        if not self.n_pose:
+            return ep, perr, _NO_ERR
+        e = np.empty(self.m)
+        e[:3 * self.t] = ep
+        oerr = np.empty(self.n_pose)
+        M = pb.rotations @ W[self.pose_fi, :3, :3].transpose(0, 2, 1)
+        for i in range(self.n_pose):
+            m = M[i].tolist()
+            r = _log3(*m[0], *m[1], *m[2])
+            oerr[i] = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+            o = 3 * (self.t + i)
+            e[o:o + 3] = r * pb.wo[i]
+        return e, perr, oerr
+
+    def ratio(self, perr: np.ndarray, oerr: np.ndarray) -> float:
+        """Largest error relative to its tolerance (<= 1: converged)."""
+        r = float(perr.max()) / self.ptol
+        if self.n_pose:
+            r = max(r, float(oerr.max()) / self.otol)
+        return r
+
+    def jacobian(self, W: np.ndarray) -> np.ndarray:
+        """Weighted Jacobian (m, k) of the residual rows (per target x, y, z; then the orientation rows).
+
+        The cross products ``z x (p - o)`` are formed from flat gathers of W in cyclically permuted
+        component order, so the whole block costs a handful of numpy calls whatever t and k are.
+        """
+        Wf = W.reshape(-1)
+        prod = Wf[self.g_z] * (Wf[self.g_p] - Wf[self.g_o])                  # (2, t, 3, k)
+        lin = prod[0] - prod[1]                                               # (t, 3, k)
+        if self.any_trans:
+            lin = np.where(self.rot, lin, Wf[self.g_axis])
+        if self.scale_lin:
+            lin *= self.lin_scale
+        if not self.n_pose:
+            return lin.reshape(3 * self.t, -1)
+        ang = Wf[self.g_axis] * self.ang_scale                               # (tp, 3, k)
+        return np.concatenate((lin.reshape(3 * self.t, -1), ang.reshape(3 * self.n_pose, -1)))
+
+    def attempt(self, qk: np.ndarray, budget: int) -> _Attempt:
+        """Iterate from qk (inside the limits) for at most ``budget`` linearisations."""
+        opts = self.opts
+        ch = self.chain
+        forward, residual, jacobian = ch.forward, self.residual, self.jacobian
+        W = forward(qk)
+        e, perr, oerr = residual(W)
+        cost = float(e @ e)
+        ratio = self.ratio(perr, oerr)
+        lam = -1.0
+        gain = opts.null_space_gain
+        max_step = opts.max_step
+        lo, hi, pinned, wrap, any_wrap = self.lo, self.hi, self.pinned, self.wrap, self.any_wrap
+        redundant = len(qk) > self.m // 2
+        minimum, maximum, absolute = np.minimum, np.maximum, np.abs
+        two_pi = 2.0 * math.pi
+        # may some DoF sit on a limit? (only after a step was clipped, or at the start)
+        maybe_at_limit = bool(((qk <= lo) | (qk >= hi)).any())
+        it = 0
+        stall = 0
+        while True:
+            if ratio <= 1.0:
+                return _Attempt(qk, W, cost, perr, oerr, it, True)
+            if it >= budget or not len(qk):
+                return _Attempt(qk, W, cost, perr, oerr, it, False)
+            it += 1
+            J = jacobian(W)
+            free = None
+            if maybe_at_limit:
+                at_lo = qk <= lo
+                at_hi = qk >= hi
+                g = e @ J
+                blocked = pinned | (at_lo & (g < 0)) | (at_hi & (g > 0))
+                if any_wrap:
+                    blocked &= ~wrap
+                if blocked.any():
+                    free = ~blocked
+                    if not free.any():
+                        return _Attempt(qk, W, cost, perr, oerr, it, False)
+                    J = J[:, free]
+            U, s, Vt = _svd(J)
+            if not len(s) or s[0] < 1e-12:                # nothing moves the targets (any more)
+                return _Attempt(qk, W, cost, perr, oerr, it, False)
+            Ute = e @ U
+            s2 = s * s
+            scale2 = float(s2[0])                         # damping is relative to the largest singular value
+            if lam < 0.0:    # first step: damp less when the expected step (~|e| / s_max [rad]) is small
+                lam = opts.damping * min(1.0, math.sqrt(cost / scale2) / _FULL_DAMPING_STEP) ** 2
+                lam = max(lam, _LAMBDA_MIN)
+            use_null = gain > 0.0 and redundant and ratio > 10.0
+            if use_null:
+                zf = gain * (self.rest - qk)
+                if free is not None:
+                    zf = zf[free]
+                Vtz = Vt @ zf
+            while True:
+                d = s2 + (lam * lam * scale2)
+                dq = (s / d * Ute) @ Vt
+                if use_null:
+                    dn = zf - (s2 / d * Vtz) @ Vt
+                    nd, nt = float(dn @ dn), _NULL_CAP2 * float(dq @ dq)
+                    if nd > nt:                       # the secondary goal never outweighs the task step
+                        dn *= math.sqrt(nt / nd)
+                    dq += dn
+                mx = float(absolute(dq).max())
+                if mx > max_step:
+                    dq *= max_step / mx
+                if free is None:
+                    qn = qk + dq
+                else:
+                    qn = qk.copy()
+                    qn[free] += dq
+                if any_wrap:
+                    over, under = qn > hi, qn < lo
+                    if over.any() or under.any():
+                        qn = qn - two_pi * (wrap & over) + two_pi * (wrap & under)
+                qc = minimum(maximum(qn, lo), hi)
+                clipped = bool((qc != qn).any())
+                Wn = forward(qc)
+                en, pn, on = residual(Wn)
+                cn = float(en @ en)
+                if cn < cost:
+                    qk, W, e, perr, oerr, cost = qc, Wn, en, pn, on, cn
+                    maybe_at_limit = clipped or (maybe_at_limit and free is not None)
+                    new_ratio = self.ratio(perr, oerr)
+                    stall = stall + 1 if new_ratio > _STALL_RATIO * ratio else 0
+                    ratio = new_ratio
+                    lam = max(lam * _LAMBDA_DOWN, _LAMBDA_MIN)
+                    break
+                if use_null:
+                    use_null = False
+                    continue
+                lam *= _LAMBDA_UP
+                if lam > _LAMBDA_MAX:
+                    return _Attempt(qk, W, cost, perr, oerr, it, False)
+            if stall >= _STALL_STEPS:
+                return _Attempt(qk, W, cost, perr, oerr, it, False)
+
+    def random_start(self, rng: np.random.Generator, around: np.ndarray) -> np.ndarray:
+        """A uniform random q inside the limits (+-pi or +-0.5 m around ``around`` where unlimited)."""
+        span = np.where(self.rot, math.pi, 0.5)
+        lo = np.where(np.isfinite(self.lo), self.lo, around - span)
+        hi = np.where(np.isfinite(self.hi), self.hi, around + span)
+        return np.clip(rng.uniform(lo, hi), self.lo, self.hi)
+
+
+_NO_ERR = np.zeros(1)
+_NULL_CAP2 = 0.25   # the null-space step is at most half as long as the task step
+
+
+def _svd_public(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.linalg.svd(J, full_matrices=False)
+
+
+def _pick_svd():
+    """The reduced SVD. numpy's public wrapper costs about as much as the LAPACK call itself on these
+    tiny matrices, so the underlying gufunc is used when it is there and agrees with the public one;
+    any non-finite result falls back to the public function (which raises on non-convergence)."""
+    try:
+        from numpy.linalg import _umath_linalg
+        raw = _umath_linalg.svd_s
+        probe = np.random.default_rng(0).normal(size=(3, 5))
+        U, s, Vt = raw(probe, signature="d->ddd")
+        if not np.allclose((U * s) @ Vt, probe) or not np.allclose(s, np.linalg.svd(probe, compute_uv=False)):
+            return _svd_public
+    except Exception:
+        return _svd_public
+
+    def svd(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        U, s, Vt = raw(J, signature="d->ddd")     # (a LAPACK failure gives NaNs, caught here)
+        if not s[0] < math.inf:
+            return _svd_public(J)
+        return U, s, Vt
+    return svd
+
+
+_svd = _pick_svd()
+_FULL_DAMPING_STEP = 1.0   # [rad]: expected first steps at least this long get the full initial damping
+_LAMBDA_DOWN, _LAMBDA_UP, _LAMBDA_MIN, _LAMBDA_MAX = 0.5, 4.0, 1e-4, 10.0
+#: stuck: this many accepted steps in a row each keep more than this share of the worst relative error
+_STALL_STEPS, _STALL_RATIO = 4, 0.9   # Levenberg-Marquardt damping schedule
+_DEFAULT_OPTIONS = IKOptions()
+
+
+def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.ArrayLike | None = None,
+             **options: object) -> IKResult:
+    """Joint values that bring effector (or joint) frames to targets, within the joint limits.
+
+    Args:
+        skeleton: the kinematic model.
+        targets: frame name -> world position [m] (3-vector) or world pose (4x4 rigid transform [m]).
+        q0: initial guess [rad or m], ``dof_names`` order (default ``skeleton.rest``); clipped into the limits.
+            DoFs that move none of the targets keep their ``q0`` value.
+        **options: see ``IKOptions`` (weights, orientation_weight, position_tolerance=1e-4 m,
+            orientation_tolerance=1e-3 rad, max_iterations, restarts, damping, max_step,
+            null_space_gain, rest, seed).
+
+    Returns:
+        IKResult; ``converged=False`` (with the residuals of the closest solution found) when the targets
+        cannot be met, e.g. out of reach.
+
+    Raises:
+        KinematicsError: NaN/inf or wrongly shaped targets or q0, bad options.
+        UnknownNameError: unknown frame names or option names (lists the valid ones).
+    """
+    if not isinstance(skeleton, Skeleton):
+        raise KinematicsError(f"solve_ik: expected a Skeleton, got {type(skeleton).__name__}")
+    if options:
+        for key in options:
+            if key not in _OPTION_NAMES:
+                raise UnknownNameError("IK option", key, _OPTION_NAMES)
+        opts = IKOptions(**options)  # type: ignore[arg-type]
+    else:
+        opts = _DEFAULT_OPTIONS
+    pb = _parse_targets(skeleton, targets, opts)
+    rest = skeleton.rest if opts.rest is None else skeleton.clip(skeleton.check_q(opts.rest, "rest"))
+    if q0 is None:
+        q_start = skeleton.rest.copy()
+    else:
+        q_start = np.asarray(q0, dtype=float) if isinstance(q0, np.ndarray) else skeleton.check_q(q0, "q0")
+        if q_start.shape != (skeleton.n,) or not np.isfinite(q_start).all():
+            skeleton.check_q(q0, "q0")            # raises with the full message
+        q_start = np.minimum(np.maximum(q_start, skeleton.lower), skeleton.upper)
+    solver = _Solver(skeleton, pb, opts, rest)
+    ch = pb.chain
+    qk = q_start[ch.dofs]
+    best = solver.attempt(qk, opts.max_iterations)
+    iterations = best.iterations
+    used = 0
+    if not best.converged and opts.restarts:
+        rng = np.random.default_rng(opts.seed)
+        for used in range(1, opts.restarts + 1):
+            start = solver.random_start(rng, qk)
+            if used % 2:
+                # odd restarts re-draw only the DoFs that move the targets still missed, from the best so far
+                missed = (best.perr > solver.ptol)
+                if solver.n_pose:
+                    missed[pb.pose] |= best.oerr > solver.otol
+                moving = ch.mask[missed].any(axis=0)
+                start = np.where(moving, start, best.q)
+            trial = solver.attempt(start, opts.max_iterations)
+            iterations += trial.iterations
+            if trial.converged or trial.cost < best.cost:
+                best = trial
+            if trial.converged:
+                break
+    q = q_start.copy()
+    q[ch.dofs] = best.q
+    W, perr, oerr = best.W, best.perr, best.oerr
+    residuals: dict[str, TargetResidual] = {}
+    j = 0
+    for t, name in enumerate(ch.frames):
+        o = 0.0
+        if pb.pose[t]:
+            o = float(oerr[j])
+            j += 1
+        residuals[name] = TargetResidual("pose" if pb.pose[t] else "position", float(perr[t]), o,
+                                         W[ch.frame_index[t], :3, 3].copy())
+    return IKResult(q=q, converged=best.converged, position_error=float(perr.max()),
+                    orientation_error=float(oerr.max()) if solver.n_pose else 0.0,
+                    iterations=int(iterations), restarts=int(used), residuals=residuals,
+                    dof_names=skeleton.dof_tuple)

@@ -1,0 +1,137 @@
+"""Script specs + rig -> a :class:`Timeline` in SI units, with names checked against the rig.
+
+Degrees become radians for rotation DoFs (translation DoFs stay in metres), ``rpy``/``rpy_offset`` degrees become a
+rotation matrix (``Rz(yaw) Ry(pitch) Rx(roll)``, the rig format's convention). Unknown DoF, pose or
+effector names raise ``ScriptError`` at the key and line that named them, listing the valid names.
+"""
+from __future__ import annotations
+
+import fnmatch
+import math
+
+import numpy as np
+
+from puppet.errors import ScriptError
+from puppet.kinematics.transforms import rpy_to_matrix
+from puppet.motion.chains import chain_dofs
+from puppet.motion.script import KeySpec, Script, StepSpec, TargetSpec, TrackSpec, Where
+from puppet.motion.timeline import (EffectorKey, JointKey, KeyframeTrack, Step, StepTrack, Target,
+                                    Timeline, Track)
+from puppet.rig.model import Rig
+
+
+class _Names:
+    def __init__(self, rig: Rig) -> None:
+        sk = rig.skeleton
+        self.rig = rig
+        self.dofs = {n: i for i, n in enumerate(sk.dof_names)}
+        self.rotation = [d.kind == "rotation" for d in sk.dofs]
+        self.effectors = [e.name for e in sk.effectors]
+        self.chains = {e: set(chain_dofs(sk, [e]).tolist()) for e in self.effectors}
+
+    def releases(self, dofs: set[int]) -> frozenset[str]:
+        return frozenset(e for e, chain in self.chains.items() if chain & dofs)
+
+    def dof(self, name: str, where: Where) -> int:
+        if name not in self.dofs:
+            raise where.error(f"unknown DoF {name!r} of rig {self.rig.name!r}", list(self.dofs))
+        return self.dofs[name]
+
+    def value(self, index: int, v: float) -> float:
+        return math.radians(v) if self.rotation[index] else float(v)
+
+    def joints(self, values: dict[str, float], where: dict[str, Where]) -> dict[int, float]:
+        out = {}
+        for name, v in values.items():
+            i = self.dof(name, where[name])
+            out[i] = self.value(i, v)
+        return out
+
+    def target(self, name: str, spec: TargetSpec) -> Target:
+        if name not in self.effectors:
+            raise spec.where.error(f"unknown effector {name!r} of rig {self.rig.name!r}", self.effectors)
+        R = turn = None
+        if spec.rpy is not None:
+            R = rpy_to_matrix(*(math.radians(a) for a in spec.rpy))
+        if spec.rpy_offset is not None:
+            turn = rpy_to_matrix(*(math.radians(a) for a in spec.rpy_offset))
+        return Target(None if spec.position is None else np.array(spec.position, dtype=float),
+                      None if spec.offset is None else np.array(spec.offset, dtype=float), R, turn)
+
+
+def _step(s: StepSpec, names: _Names) -> Step:
+    if s.kind == "pose":
+        assert s.pose is not None
+        if s.pose not in names.rig.poses:
+            raise s.where.error(f"unknown pose {s.pose!r} of rig {names.rig.name!r}", sorted(names.rig.poses),
+                                key="pose")
+        return Step("pose", s.duration, s.segment, pose=names.rig.pose(s.pose),
+                    releases=frozenset(names.effectors))
+    if s.kind == "joints":
+        joints = names.joints(s.joints, s.joint_where)
+        return Step("joints", s.duration, s.segment, joints=joints, relative=s.relative,
+                    releases=names.releases(set(joints)))
+    if s.kind == "ik":
+        targets = {e: names.target(e, t) for e, t in s.targets.items()}
+        chain = frozenset().union(*(names.chains[e] for e in targets))
+        return Step("ik", s.duration, s.segment, targets=targets, chain=chain)
+    return Step("hold", s.duration, s.segment)
+
+
+def _keyframes(spec: TrackSpec, keys: tuple[KeySpec, ...], names: _Names) -> KeyframeTrack:
+    joints: dict[int, list[JointKey]] = {}
+    effs: dict[str, list[EffectorKey]] = {}
+    for k in keys:
+        for i, v in names.joints(k.joints, k.joint_where).items():
+            joints.setdefault(i, []).append(JointKey(k.at, v, k.segment))
+        for e, t in k.targets.items():
+            effs.setdefault(e, []).append(EffectorKey(k.at, names.target(e, t), k.segment))
+    period = keys[-1].at
+    if (spec.loop or spec.repeat > 1) and spec.mode == "set":
+        late = [names.rig.skeleton.dof_names[i] for i, ks in joints.items() if ks[0].at > 0]
+        late += [e for e, ks in effs.items() if ks[0].at > 0]
+        if late:
+            raise spec.where.error(f"a repeating keyframe track must give every channel a key at 0 s; "
+                                   f"missing for {', '.join(late)}")
+    return KeyframeTrack(spec.name, spec.mode, spec.start, spec.loop, spec.repeat, period, joints, effs)
+
+
+def _lock(spec: TrackSpec, names: _Names) -> frozenset[int]:
+    out: set[int] = set()
+    for pattern in spec.ik_lock:
+        hits = [i for n, i in names.dofs.items() if fnmatch.fnmatchcase(n, pattern)]
+        if not hits:
+            raise spec.where.error(f"ik_lock pattern {pattern!r} matches no DoF of rig {names.rig.name!r}",
+                                   list(names.dofs), key="ik_lock")
+        out.update(hits)
+    return frozenset(out)
+
+
+def compile_script(script: Script, rig: Rig) -> Timeline:
+    """Turn a parsed script into a timeline for ``rig`` (SI units, DoF indices in skeleton order).
+
+    Raises:
+        ScriptError: unknown DoF/pose/effector names, or a length that cannot be worked out.
+    """
+    names = _Names(rig)
+    tracks: list[Track] = []
+    for spec in script.tracks:
+        if spec.steps is not None:
+            step_track = StepTrack(spec.name, spec.mode, spec.start, spec.loop, spec.repeat,
+                                   [_step(s, names) for s in spec.steps])
+            step_track.chains = {e: frozenset(c) for e, c in names.chains.items()}
+            track: Track = step_track
+        else:
+            assert spec.keyframes is not None
+            track = _keyframes(spec, spec.keyframes, names)
+        track.ik_lock = _lock(spec, names)
+        tracks.append(track)
+    if script.duration is not None:
+        duration = script.duration
+    else:
+        ends = [t.end for t in tracks if not t.loop]
+        if not ends:
+            raise ScriptError(str(script.path), "duration", "every track loops: give the script a duration "
+                              "[s]")
+        duration = max(ends)
+    return Timeline(script.name, script.rate, float(duration), tracks, list(rig.skeleton.dof_names))

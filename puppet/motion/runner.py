@@ -1,0 +1,155 @@
+"""Run a timeline on a live rig: lead-in ramp, then stream every frame through the safety layer.
+
+The runner asks the runtime for everything that touches servos (``read_positions``, ``move_to``,
+``stream``); it never bypasses the safety layer. What happened is kept in a :class:`RunLog` (script
+values, goals sent, positions read back, IK results) from which :mod:`puppet.motion.stats` builds the
+report. Ctrl-C stops the stream; the log so far is returned with ``interrupted=True`` and the caller's
+``with connect(...)`` block then runs the exit sequence.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from puppet.motion.player import Frame, Player
+from puppet.motion.timeline import Timeline
+from puppet.rig.model import Rig
+
+
+class Live(Protocol):
+    """The part of ``puppet.runtime.LiveRig`` the runner uses."""
+
+    def read_positions(self, strict: bool = True) -> dict[str, float]: ...
+    def move_to(self, q: Mapping[str, float], duration: float = 1.0, rate: float | None = None,
+                settle: float = 2.0) -> Any: ...
+    def stream(self, source: Callable[[float], Mapping[str, float] | None], rate: float,
+               read_back: bool = True, on_frame: Callable[[Any, dict[str, float]], None] | None = None
+               ) -> Any: ...
+    def rate_limit(self, read_back: bool = True) -> float: ...
+
+
+@dataclass
+class RunLog:
+    """Everything one run produced, frame by frame (servo-driven DoFs in ``dofs`` order).
+
+    Attributes:
+        dofs: servo-driven DoF names (the columns).
+        t: script time of each frame [s].
+        sent_at: runtime clock when each frame went out [s].
+        commanded: what the script asked [rad or m], (frames, dofs).
+        goals: what the safety layer sent [rad or m].
+        present: positions read back in the same bus cycle [rad or m] (NaN when not read).
+        clamped, slew_limited: DoFs the safety layer changed, per frame.
+        q: whole-body script frames [rad or m] (all skeleton DoFs), for effector paths.
+        targets: effector -> list of (frame index, target position [m]) for the frames it had one.
+        ik_converged, ik_error: per frame (None / NaN when the frame had no IK).
+        stream: the runtime's ``StreamStats`` of the script; lead_in: that of the lead-in ramp.
+        wall_time: wall-clock duration of the script part [s].
+        interrupted: Ctrl-C stopped it.
+        read_back, rate_limit: whether positions were read; highest frame rate the buses carry [Hz].
+    """
+
+    dofs: list[str]
+    t: list[float] = field(default_factory=list)
+    sent_at: list[float] = field(default_factory=list)
+    commanded: list[np.ndarray] = field(default_factory=list)
+    goals: list[np.ndarray] = field(default_factory=list)
+    present: list[np.ndarray] = field(default_factory=list)
+    clamped: list[set[str]] = field(default_factory=list)
+    slew_limited: list[set[str]] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)
+    targets: dict[str, list[tuple[int, np.ndarray]]] = field(default_factory=dict)
+    ik_converged: list[bool | None] = field(default_factory=list)
+    ik_error: list[float] = field(default_factory=list)
+    stream: Any = None
+    lead_in: Any = None
+    wall_time: float = 0.0
+    interrupted: bool = False
+    read_back: bool = True
+    rate_limit: float = float("inf")
+
+    def array(self, name: str) -> np.ndarray:
+        """``commanded``, ``goals`` or ``present`` as a (frames, dofs) array."""
+        rows = getattr(self, name)
+        return np.array(rows, dtype=float).reshape(len(rows), len(self.dofs))
+
+
+def start_q(rig: Rig, present: Mapping[str, float]) -> np.ndarray:
+    """Whole-body q [rad or m]: present positions for servo DoFs, the rest pose for the others."""
+    q = rig.rest().copy()
+    for d, v in present.items():
+        q[rig.skeleton.index(d)] = v
+    return q
+
+
+def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = True,
+                 lead_in: bool = True, progress: Callable[[float, float], None] | None = None,
+                 ik_options: dict[str, Any] | None = None) -> RunLog:
+    """Play ``timeline`` on ``live`` at ``timeline.rate`` [Hz] and return the log.
+
+    Args:
+        timeline: compiled script for ``rig``.
+        rig: the rig ``live`` drives.
+        live: a connected, started ``LiveRig`` (or anything with the same methods).
+        read_back: read present positions every frame (same bus cycle as the goals).
+        lead_in: first ramp (``move_to``, within the safety limits) to the script's first frame, so the
+            script's timing is not bent by the start-up ramp.
+        progress: called as ``progress(t, duration)`` [s] after each frame.
+        ik_options: per-frame ``solve_ik`` options (default ``FRAME_IK_OPTIONS``).
+    """
+    sk = rig.skeleton
+    dofs = [d for d in sk.dof_names if d in rig.servos]
+    cols = np.array([sk.index(d) for d in dofs], dtype=int)
+    log = RunLog(dofs, read_back=read_back, rate_limit=float(live.rate_limit(read_back)))
+    player = Player(timeline, sk, start_q(rig, live.read_positions()), ik_options)
+    first = player.frame(0.0)
+    duration = timeline.duration
+    pending: dict[str, Any] = {"frame": first, "done": False, "reuse": True}
+
+    def as_goals(fr: Frame) -> dict[str, float]:
+        return {d: float(v) for d, v in zip(dofs, fr.q[cols])}
+
+    try:
+        if lead_in:
+            log.lead_in = live.move_to(as_goals(first), 0.0)
+
+        def source(t: float) -> dict[str, float] | None:
+            if pending["done"]:
+                return None
+            if t >= duration - 1e-9:
+                t = duration
+                pending["done"] = True
+            fr = first if pending["reuse"] and t == 0.0 else player.frame(t)
+            pending["reuse"] = False
+            pending["frame"] = fr
+            return as_goals(fr)
+
+        def on_frame(report: Any, positions: dict[str, float]) -> None:
+            fr: Frame = pending["frame"]
+            log.t.append(fr.t)
+            log.sent_at.append(float(report.t))
+            log.commanded.append(fr.q[cols].copy())
+            log.goals.append(np.array([report.goals[d] for d in dofs]))
+            log.present.append(np.array([positions.get(d, np.nan) for d in dofs]))
+            log.clamped.append(set(report.clamped))
+            log.slew_limited.append(set(report.slew_limited))
+            log.q.append(fr.q.copy())
+            for name, tgt in fr.targets.items():
+                log.targets.setdefault(name, []).append((len(log.t) - 1, tgt.position.copy()))
+            log.ik_converged.append(None if fr.ik is None else bool(fr.ik.converged))
+            log.ik_error.append(np.nan if fr.ik is None else float(fr.ik.position_error))
+            if progress is not None:
+                progress(fr.t, duration)
+
+        wall = time.monotonic()
+        try:
+            log.stream = live.stream(source, timeline.rate, read_back=read_back, on_frame=on_frame)
+        finally:
+            log.wall_time = time.monotonic() - wall
+    except KeyboardInterrupt:
+        log.interrupted = True
+    return log

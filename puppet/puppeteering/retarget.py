@@ -1,0 +1,489 @@
+"""Retarget a BVH clip onto a rig: by joint angles or by IK on effector positions; resample; limit.
+
+Frames and units: the rig's world frame and SI units (rad, m, s); BVH values are [deg] and file
+units, mapped through ``MocapMap.world_axes`` (``v_rig_world = P @ v_bvh_world``).
+
+Angle retargeting. For a rig joint j driven by BVH joint b, let a be the nearest rig ancestor of j that
+is itself driven, by BVH joint c (an ancestor of b; none: the world). With R the rotation of b
+relative to c (product of the BVH local rotations on the path) and R0 the same at the reference pose
+(the BVH pose that matches the puppet's neutral pose), the rig joint's own rotation is
+
+    M_j = B (R R0^T) B^T,   B = W_j^T P W_c
+
+where W_j is the rig joint's world orientation at neutral and W_c the world orientation of c at the
+reference pose (``B`` = the map's ``axes`` where given). M_j is then split into the joint's DoFs
+(1 DoF: the twist about its axis; 2 or 3 DoFs with orthogonal axes: Tait-Bryan angles in DoF order)
+and each angle gets ``offset + sign * scale * angle``.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from puppet.puppeteering.bvh import BvhClip
+from puppet.puppeteering.mapping import (DofTweak, JointLink, MapError, MocapMap, skeleton_joints)
+from puppet.puppeteering.rotations import axis_rotations, split_rotation
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Joint values over time.
+
+    Attributes:
+        dof_names: column names (the skeleton's DoF order).
+        times: sample times [s] from 0, increasing, shape (n,).
+        q: values [rad or m], shape (n, len(dof_names)).
+    """
+
+    dof_names: tuple[str, ...]
+    times: np.ndarray
+    q: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        """Last sample time [s]."""
+        return float(self.times[-1]) if len(self.times) else 0.0
+
+    def column(self, dof: str) -> np.ndarray:
+        """The values of one DoF [rad or m], shape (n,)."""
+        return self.q[:, self.dof_names.index(dof)]
+
+    def sample(self, t: float) -> dict[str, float]:
+        """Linear interpolation at time ``t`` [s] (held at the ends), as {DoF: value}."""
+        if len(self.times) == 1:
+            row = self.q[0]
+        else:
+            i = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
+            t0, t1 = self.times[i], self.times[i + 1]
+            w = float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
+            row = (1 - w) * self.q[i] + w * self.q[i + 1]
+        return dict(zip(self.dof_names, map(float, row)))
+
+    def frames(self) -> list[dict[str, float]]:
+        """Every sample as {DoF: value} (rad or m)."""
+        return [dict(zip(self.dof_names, map(float, row))) for row in self.q]
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """What ``limit`` changed: per DoF the number of samples clamped to limits or slowed by slew."""
+
+    clamped: dict[str, int] = field(default_factory=dict)
+    slewed: dict[str, int] = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------- rig geometry
+
+
+def _neutral_world_rotations(skeleton: Any) -> dict[str, np.ndarray]:
+    """Rig joint name -> world orientation of its frame at q = 0 (3x3)."""
+    out: dict[str, np.ndarray] = {}
+    for name, j in skeleton_joints(skeleton).items():
+        parent = np.eye(3) if j.parent is None else out[j.parent]
+        out[name] = parent @ np.asarray(j.rotation, float)
+    return out
+
+
+def _rig_parent(skeleton: Any, name: str) -> str | None:
+    return skeleton_joints(skeleton)[name].parent
+
+
+def _split_rotation(m: np.ndarray, axes: Sequence[np.ndarray], where: str, file: str) -> np.ndarray:
+    """Angles (n, k) [rad] with ``m = Rot(a1, q1) @ ... @ Rot(ak, qk)`` (best fit for k = 2)."""
+    try:
+        return split_rotation(m, list(axes))
+    except ValueError as exc:
+        raise MapError(file, where, f"angle retargeting cannot split this joint's rotation: {exc}") from None
+
+
+_NO_TWEAK = DofTweak()
+
+
+def _tweak(angles: np.ndarray, tweaks: Sequence[DofTweak]) -> np.ndarray:
+    sign = np.array([t.sign * t.scale for t in tweaks])
+    offset = np.array([t.offset for t in tweaks])
+    return offset + sign * angles
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def _violation(v: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    return np.maximum(lower - v, 0) + np.maximum(v - upper, 0)
+
+
+def _fit_turns(angles: np.ndarray, tweaks: Sequence[DofTweak], lower: np.ndarray,
+               upper: np.ndarray) -> np.ndarray:
+    """Angles (n, k) [rad] moved by whole turns to leave the DoF limits least (after the tweaks);
+    DoFs without limits are unwrapped for continuity instead."""
+    base = _wrap(angles)
+    best = base.copy()
+    best_cost = _violation(_tweak(base, tweaks), lower, upper)
+    for turn in (-2 * np.pi, 2 * np.pi):
+        cand = base + turn
+        cost = _violation(_tweak(cand, tweaks), lower, upper)
+        better = cost < best_cost - 1e-12
+        best = np.where(better, cand, best)
+        best_cost = np.minimum(cost, best_cost)
+    free = ~(np.isfinite(lower) | np.isfinite(upper))
+    if np.any(free):
+        best[:, free] = np.unwrap(angles[:, free], axis=0)
+    return best
+
+
+def _choose_solution(angles: np.ndarray, tweaks: Sequence[DofTweak], lower: np.ndarray,
+                     upper: np.ndarray) -> np.ndarray:
+    """Final DoF values (n, k): whole turns fitted to the limits and, of the two Tait-Bryan solutions
+    of a 3-DoF joint, the one that leaves the limits least (the principal one on a tie)."""
+    first = _fit_turns(angles, tweaks, lower, upper)
+    if angles.shape[1] != 3:
+        return _tweak(first, tweaks)
+    alt = angles + np.array([np.pi, 0.0, np.pi])
+    alt[:, 1] = np.pi - angles[:, 1]
+    other = _fit_turns(alt, tweaks, lower, upper)
+    cost1 = _violation(_tweak(first, tweaks), lower, upper).sum(axis=1)
+    cost2 = _violation(_tweak(other, tweaks), lower, upper).sum(axis=1)
+    chosen = np.where((cost2 < cost1 - 1e-9)[:, None], other, first)
+    return _tweak(chosen, tweaks)
+
+
+def _bvh_reference_rotations(clip: BvhClip, links: Sequence[JointLink]) -> dict[str, np.ndarray]:
+    """BVH joint -> local rotation at the reference pose (3x3), from the links' ``reference`` values."""
+    ref: dict[str, np.ndarray] = {}
+    by_bvh = {link.bvh: link for link in links}
+    for j in clip.joints:
+        r = np.eye(3)
+        values = by_bvh[j.name].reference if j.name in by_bvh else {}
+        for ch in j.rotation_channels:
+            r = r @ axis_rotations(ch[0].lower(), np.radians([values.get(ch, 0.0)]))[0]
+        ref[j.name] = r
+    return ref
+
+
+def _check_links(clip: BvhClip, mmap: MocapMap, skeleton: Any) -> None:
+    joints = skeleton_joints(skeleton)
+    seen = set()
+    for link in mmap.joints:
+        key = f"mocap.joints.{link.rig}"
+        if link.rig not in joints:
+            raise MapError(mmap.file, key, "unknown rig joint", joints)
+        if link.rig in seen:  # pragma: no cover - YAML mappings cannot repeat keys
+            raise MapError(mmap.file, key, "mapped twice")
+        seen.add(link.rig)
+        if link.bvh not in clip.joint_names:
+            raise MapError(mmap.file, f"{key}.bvh", f"unknown BVH joint {link.bvh!r}", clip.joint_names)
+        bj = clip.joint(link.bvh)
+        if not bj.rotation_channels and joints[link.rig].dofs:
+            raise MapError(mmap.file, f"{key}.bvh", f"BVH joint {link.bvh!r} has no rotation channels")
+        for ch in link.reference:
+            if ch not in bj.rotation_channels:
+                raise MapError(mmap.file, f"{key}.reference.{ch}", "not a rotation channel of "
+                               f"{link.bvh!r}", bj.rotation_channels)
+        own = [d.name for d in joints[link.rig].dofs if getattr(d, "kind", "rotation") == "rotation"]
+        if not own and joints[link.rig].dofs:
+            raise MapError(mmap.file, key, "the rig joint has no rotation DoF to drive (only a fixed "
+                           "joint may be mapped without DoFs, as the anchor of its descendants)")
+        for dof in link.dofs:
+            if dof not in own:
+                raise MapError(mmap.file, f"{key}.dofs.{dof}", "not a rotation DoF of this joint", own)
+
+
+def retarget_angles(clip: BvhClip, mmap: MocapMap, skeleton: Any,
+                    q_base: np.ndarray | None = None) -> Trajectory:
+    """Joint-angle retargeting of every frame (see module doc); undriven DoFs keep ``q_base``.
+
+    Args:
+        clip: the capture.
+        mmap: the map (its ``joints`` are used).
+        skeleton: the rig's ``Skeleton``.
+        q_base: values [rad or m] for DoFs the map does not drive (default: neutral).
+    Returns:
+        a ``Trajectory`` at the clip's frame times; limits are not applied (see ``limit``).
+    """
+    _check_links(clip, mmap, skeleton)
+    joints = skeleton_joints(skeleton)
+    names = tuple(skeleton.dof_names)
+    col = {n: i for i, n in enumerate(names)}
+    base = np.asarray(skeleton.neutral() if q_base is None else q_base, float)
+    q = np.tile(base, (clip.n_frames, 1))
+    w_rig = _neutral_world_rotations(skeleton)
+    r_ref = _bvh_reference_rotations(clip, mmap.joints)
+    local = {j.name: clip.local_rotations(j.name) for j in clip.joints}
+    driven = {link.rig: link for link in mmap.joints}
+    for link in mmap.joints:
+        key = f"mocap.joints.{link.rig}"
+        anc = _rig_parent(skeleton, link.rig)
+        while anc is not None and anc not in driven:
+            anc = _rig_parent(skeleton, anc)
+        bvh_anc = driven[anc].bvh if anc is not None else None
+        path = clip.path_to_root(link.bvh)  # b ... root
+        if bvh_anc is not None:
+            if bvh_anc not in path[1:]:
+                raise MapError(mmap.file, f"{key}.bvh", f"BVH joint {link.bvh!r} must descend from "
+                               f"{bvh_anc!r}, which drives the rig ancestor {anc!r}")
+            path = path[: path.index(bvh_anc)]
+        rel = np.broadcast_to(np.eye(3), (clip.n_frames, 3, 3))
+        rel0 = np.eye(3)
+        for name in reversed(path):  # from just below c down to b
+            rel = rel @ local[name]
+            rel0 = rel0 @ r_ref[name]
+        w_c = np.eye(3)
+        if bvh_anc is not None:
+            for name in reversed(clip.path_to_root(bvh_anc)):
+                w_c = w_c @ r_ref[name]
+        rot = [d for d in joints[link.rig].dofs if getattr(d, "kind", "rotation") == "rotation"]
+        if not rot:  # a fixed joint: only the reference frame of its descendants
+            continue
+        b = link.axes if link.axes is not None else w_rig[link.rig].T @ mmap.world_axes @ w_c
+        m = b @ (rel @ rel0.T) @ b.T
+        angles = _split_rotation(m, [d.axis for d in rot], key, mmap.file)
+        tweaks = [link.dofs.get(d.name, _NO_TWEAK) for d in rot]
+        idx = [col[d.name] for d in rot]
+        values = _choose_solution(angles, tweaks, skeleton.lower[idx], skeleton.upper[idx])
+        q[:, idx] = values
+    return Trajectory(names, clip.times(), q)
+
+
+# --------------------------------------------------------------------------------------- IK mode
+
+
+def _tree_path_length(parents: Mapping[str, str | None], lengths: Mapping[str, float], a: str,
+                      b: str) -> float:
+    """Sum of edge lengths on the tree path between nodes a and b (edge = node to its parent)."""
+    def up(n: str) -> list[str]:
+        chain: list[str] = [n]
+        while parents[chain[-1]] is not None:
+            chain.append(parents[chain[-1]])  # type: ignore[arg-type]
+        return chain
+
+    ua, ub = up(a), up(b)
+    common = next(n for n in ua if n in set(ub))
+    return float(sum(lengths[n] for n in ua[: ua.index(common)]) +
+                 sum(lengths[n] for n in ub[: ub.index(common)]))
+
+
+def _rig_tree(skeleton: Any) -> tuple[dict[str, str | None], dict[str, float]]:
+    parents: dict[str, str | None] = {}
+    lengths: dict[str, float] = {}
+    for name, j in skeleton_joints(skeleton).items():
+        parents[name], lengths[name] = j.parent, float(np.linalg.norm(j.offset))
+    effectors = getattr(skeleton, "effectors", {}) or {}
+    items = effectors.values() if isinstance(effectors, Mapping) else effectors
+    for e in items:
+        parents[e.name], lengths[e.name] = e.joint, float(np.linalg.norm(e.offset))
+    return parents, lengths
+
+
+def _bvh_tree(clip: BvhClip) -> tuple[dict[str, str | None], dict[str, float]]:
+    parents: dict[str, str | None] = {}
+    lengths: dict[str, float] = {}
+    for j in clip.joints:
+        parents[j.name], lengths[j.name] = j.parent, float(np.linalg.norm(j.offset))
+        if j.end_site is not None:
+            parents[f"{j.name}/end"], lengths[f"{j.name}/end"] = j.name, float(np.linalg.norm(j.end_site))
+    return parents, lengths
+
+
+@dataclass(frozen=True)
+class EffectorTargets:
+    """Per-frame world positions [m] for rig effectors, and the scales used [m per file unit]."""
+
+    times: np.ndarray
+    positions: dict[str, np.ndarray]
+    scales: dict[str, float]
+
+
+def effector_targets(clip: BvhClip, mmap: MocapMap, skeleton: Any) -> EffectorTargets:
+    """Rig-world target positions [m] of the mapped effectors for every frame.
+
+    Capture points are taken relative to the BVH anchor joint, in the anchor's own frame (a performer
+    who turns or walks stays in place), mapped to rig axes by P and placed at the rig anchor frame's
+    position at neutral:
+
+    - without ``via``: ``target = p_anchor + s * P d(point)``, s = rig chain length anchor -> effector
+      over the BVH chain length anchor -> point (or the effector's ``scale``);
+    - with ``via`` (a limb root such as the shoulder): the limb root lands on the rig's limb root at
+      neutral, moved by the capture's displacement of its own limb root from its rest position
+      (scaled by the anchor -> root chain ratio), and the limb is added scaled by the root -> effector
+      chain ratio (or ``scale``): the puppet's own proportions, limb by limb.
+    """
+    file = mmap.file
+    world = clip.world_transforms()
+    if mmap.anchor_bvh not in world:
+        raise MapError(file, "mocap.anchor.bvh", f"unknown BVH joint {mmap.anchor_bvh!r}", clip.joint_names)
+    r_a, p_a = world[mmap.anchor_bvh]
+    rparents, rlengths = _rig_tree(skeleton)
+    bparents, blengths = _bvh_tree(clip)
+    if mmap.anchor_rig not in rparents:
+        raise MapError(file, "mocap.anchor.rig", f"unknown rig frame {mmap.anchor_rig!r}", rparents)
+    rig_rest = {k: v[:3, 3] for k, v in skeleton.fk(skeleton.neutral()).items()}
+    bvh_rest = clip.rest_positions()
+    p = mmap.world_axes
+
+    def auto_scale(key: str, bvh_a: str, bvh_b: str, rig_a: str, rig_b: str) -> float:
+        bl = _tree_path_length(bparents, blengths, bvh_a, bvh_b)
+        rl = _tree_path_length(rparents, rlengths, rig_a, rig_b)
+        if bl <= 0:
+            raise MapError(file, key, f"auto scale: BVH points {bvh_a!r} and {bvh_b!r} coincide")
+        return rl / bl
+
+    def segment(a: str, b: str) -> np.ndarray:  # BVH b - a in the anchor frame, shape (n, 3)
+        return np.einsum("nji,nj->ni", r_a, world[b][1] - world[a][1])
+
+    positions, scales = {}, {}
+    for link in mmap.effectors:
+        key = f"mocap.effectors.{link.effector}"
+        if link.effector not in rparents:
+            raise MapError(file, key, "unknown rig effector or joint frame", rparents)
+        if link.bvh not in world:
+            raise MapError(file, f"{key}.bvh", f"unknown BVH joint or end site {link.bvh!r}", list(world))
+        start_bvh, start_rig = str(mmap.anchor_bvh), str(mmap.anchor_rig)
+        base = np.broadcast_to(rig_rest[start_rig], (clip.n_frames, 3))
+        if link.via_bvh is not None:
+            if link.via_bvh not in clip.joint_names:
+                raise MapError(file, f"{key}.via.bvh", f"unknown BVH joint {link.via_bvh!r}", clip.joint_names)
+            if link.via_rig not in rparents:
+                raise MapError(file, f"{key}.via.rig", f"unknown rig frame {link.via_rig!r}", rparents)
+            via_rig = str(link.via_rig)
+            s0 = auto_scale(f"{key}.via", start_bvh, link.via_bvh, start_rig, via_rig)
+            moved = segment(start_bvh, link.via_bvh) - (bvh_rest[link.via_bvh] - bvh_rest[start_bvh])
+            base = rig_rest[via_rig] + s0 * moved @ p.T
+            start_bvh, start_rig = link.via_bvh, via_rig
+        scale = link.scale
+        if scale is None:
+            scale = auto_scale(key, start_bvh, link.bvh, start_rig, link.effector)
+        positions[link.effector] = base + scale * segment(start_bvh, link.bvh) @ p.T
+        scales[link.effector] = float(scale)
+    return EffectorTargets(clip.times(), positions, scales)
+
+
+IKSolver = Callable[..., Any]
+
+
+def retarget_ik(clip: BvhClip, mmap: MocapMap, skeleton: Any, solve: IKSolver,
+                q0: np.ndarray | None = None,
+                **ik_options: Any) -> tuple[Trajectory, np.ndarray, EffectorTargets]:
+    """IK retargeting: every frame solves for the effector targets, warm-started from the last frame.
+
+    Args:
+        solve: ``solve_ik(skeleton, targets, q0=..., **options)`` returning an object with ``q`` and
+            ``position_error`` [m].
+        q0: start configuration (default: neutral).
+    Returns:
+        (trajectory, per-frame worst position error [m], the targets used).
+    """
+    targets = effector_targets(clip, mmap, skeleton)
+    q = np.asarray(skeleton.neutral() if q0 is None else q0, float)
+    out = np.empty((clip.n_frames, len(q)))
+    errors = np.empty(clip.n_frames)
+    for i in range(clip.n_frames):
+        frame_targets = {name: pos[i] for name, pos in targets.positions.items()}
+        result = solve(skeleton, frame_targets, q0=q, **ik_options)
+        q = np.asarray(result.q, float)
+        out[i] = q
+        errors[i] = float(np.max(np.atleast_1d(result.position_error)))
+    return Trajectory(tuple(skeleton.dof_names), clip.times(), out), errors, targets
+
+
+# ------------------------------------------------------------------------------- resample, limit
+
+
+def resample(traj: Trajectory, rate: float) -> Trajectory:
+    """Linear resampling at ``rate`` [Hz] from 0 to the last sample time (inclusive when it falls on it)."""
+    if not (np.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate must be a positive number of Hz, got {rate!r}")
+    n = int(np.floor(traj.duration * rate + 1e-9)) + 1
+    times = np.arange(n) / rate
+    q = np.empty((n, traj.q.shape[1]))
+    for k in range(traj.q.shape[1]):
+        q[:, k] = np.interp(times, traj.times, traj.q[:, k])
+    return Trajectory(traj.dof_names, times, q)
+
+
+def limit(traj: Trajectory, lower: np.ndarray, upper: np.ndarray,
+          max_velocity: np.ndarray | None = None, start: np.ndarray | None = None
+          ) -> tuple[Trajectory, LimitReport]:
+    """Clamp to [lower, upper] and slew-limit to ``max_velocity`` [unit/s] per DoF.
+
+    ``start`` (default: the first clamped sample) is where the slew limiter begins; the result never
+    leaves the limits and never moves faster than ``max_velocity`` between samples.
+    """
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    q = np.clip(traj.q, lower, upper)
+    clamped = np.count_nonzero(q != traj.q, axis=0)
+    slewed = np.zeros(q.shape[1], dtype=int)
+    if max_velocity is not None and len(q):
+        vmax = np.asarray(max_velocity, float)
+        prev = np.clip(q[0] if start is None else np.asarray(start, float), lower, upper)
+        dts = np.diff(traj.times, prepend=traj.times[0])
+        for i in range(len(q)):
+            step = vmax * dts[i]
+            want = q[i]
+            got = np.clip(want, prev - step, prev + step)
+            slewed += got != want
+            q[i] = got
+            prev = got
+    names = traj.dof_names
+    report = LimitReport({n: int(c) for n, c in zip(names, clamped) if c},
+                         {n: int(c) for n, c in zip(names, slewed) if c})
+    return Trajectory(names, traj.times.copy(), q), report
+
+
+# ------------------------------------------------------------------------------------ one call
+
+
+#: IK options used for retargeting unless given: warm-started frames need few iterations; no restarts
+IK_DEFAULTS: dict[str, Any] = {"restarts": 0, "max_iterations": 6, "position_tolerance": 1e-3}
+
+
+@dataclass(frozen=True)
+class RetargetResult:
+    """The outcome of ``retarget_clip``.
+
+    Attributes:
+        trajectory: resampled to the control rate, clamped to the limits and slew-limited [rad or m].
+        raw: at the clip's own frame times, before resampling and limits.
+        report: what the limiter changed.
+        ik_error: per clip frame, the worst effector position error [m] (IK mode), else ``None``.
+        scales: effector -> scale used [m per BVH unit] (IK mode).
+    """
+
+    trajectory: Trajectory
+    raw: Trajectory
+    report: LimitReport
+    ik_error: np.ndarray | None = None
+    scales: dict[str, float] = field(default_factory=dict)
+
+
+def retarget_clip(clip: BvhClip, mmap: MocapMap, rig: Any, rate: float = 50.0, *,
+                  start: np.ndarray | None = None, solve: IKSolver | None = None,
+                  **ik_options: Any) -> RetargetResult:
+    """Retarget a clip onto a ``Rig`` (by the map's mode), resample to ``rate`` [Hz], respect limits.
+
+    Undriven DoFs hold the rig's rest pose; limits are the skeleton's; slew limits are the rig's
+    ``safety.max_velocity`` (servo-driven DoFs). ``start`` is the configuration the slew limiter starts
+    from (default: the first retargeted frame). Playing it live, the safety layer still applies
+    (acceleration limits too). IK mode uses ``solve`` (default ``solve_ik``) with
+    ``IK_DEFAULTS`` updated by ``ik_options``.
+    """
+    skeleton = rig.skeleton
+    if mmap.rig is not None and getattr(rig, "name", None) not in (None, mmap.rig):
+        raise MapError(mmap.file, "mocap.rig", f"this map is for rig {mmap.rig!r}, not {rig.name!r}")
+    rest = np.asarray(rig.rest(), float)
+    ik_error = None
+    scales: dict[str, float] = {}
+    if mmap.mode == "angles":
+        raw = retarget_angles(clip, mmap, skeleton, q_base=rest)
+    else:
+        if solve is None:
+            from puppet.kinematics.ik import solve_ik as solve
+        options = {**IK_DEFAULTS, **ik_options}
+        raw, ik_error, targets = retarget_ik(clip, mmap, skeleton, solve, q0=rest, **options)
+        scales = targets.scales
+    vmax = np.array([rig.safety.max_velocity.get(n, np.inf) for n in skeleton.dof_names], float)
+    traj, report = limit(resample(raw, rate), skeleton.lower, skeleton.upper, vmax, start=start)
+    return RetargetResult(traj, raw, report, ik_error, scales)

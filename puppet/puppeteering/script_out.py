@@ -1,0 +1,92 @@
+"""A retargeted trajectory as a motion script (the format of ``puppet.motion``, see docs/motion.md).
+
+The script has one keyframe track with linear interpolation; keyframes are thinned (Ramer-Douglas-
+Peucker on the whole joint vector) so that replaying them stays within ``tolerance`` of every sample.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from puppet.puppeteering.retarget import Trajectory
+
+
+def thin_keyframes(times: np.ndarray, q: np.ndarray, tolerance: float) -> list[int]:
+    """Indices of the samples to keep so that linear interpolation between them deviates from every
+    sample by at most ``tolerance`` (same unit as q) in every column; always keeps the first and last."""
+    n = len(times)
+    if n <= 2:
+        return list(range(n))
+    keep = np.zeros(n, dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, n - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        t = times[a + 1:b]
+        w = ((t - times[a]) / (times[b] - times[a]))[:, None]
+        line = (1 - w) * q[a] + w * q[b]
+        dev = np.max(np.abs(q[a + 1:b] - line), axis=1)
+        k = int(np.argmax(dev))
+        if dev[k] > tolerance:
+            mid = a + 1 + k
+            keep[mid] = True
+            stack.extend([(a, mid), (mid, b)])
+    return [int(i) for i in np.flatnonzero(keep)]
+
+
+def trajectory_script(traj: Trajectory, rotation: np.ndarray, *, name: str, rate: float,
+                      rig: str | None = None, dofs: list[str] | None = None,
+                      tolerance: float = math.radians(0.1), description: str = "") -> dict[str, Any]:
+    """The script as a plain dict, ready for YAML.
+
+    Args:
+        traj: the (resampled, limited) trajectory [rad or m].
+        rotation: bool per column: rotation DoF (written in degrees) or translation (metres).
+        name: script name.
+        rate: control rate of the script [Hz].
+        rig: path of the rig, as the script should name it (relative to the script file), or ``None``.
+        dofs: the DoFs to write (default: every column).
+        tolerance: thinning tolerance [rad] (metres use ``tolerance`` / 1 rad * 1 mm).
+        description: free text.
+    """
+    cols = [traj.dof_names.index(d) for d in (dofs or traj.dof_names)]
+    q = traj.q[:, cols]
+    rot = np.asarray(rotation, bool)[cols]
+    human = np.where(rot, np.degrees(q), q)
+    tol_human = np.where(rot, math.degrees(tolerance), tolerance * 1e-3 / math.radians(1.0))
+    keep = thin_keyframes(traj.times, human / tol_human, 1.0)
+    names = [traj.dof_names[c] for c in cols]
+    keys = [{"at": round(float(traj.times[i]), 6),
+             "joints": {n: round(float(v), 4) for n, v in zip(names, human[i])}} for i in keep]
+    script: dict[str, Any] = {"name": name}
+    if rig is not None:
+        script["rig"] = rig
+    script["rate"] = float(rate)
+    if description:
+        script["description"] = description
+    script["tracks"] = [{"name": "mocap", "interp": "linear", "keyframes": keys}]
+    return script
+
+
+def write_script(path: str | Path, script: dict[str, Any]) -> None:
+    """Write a script dict as YAML (block style, keys in insertion order)."""
+    text = yaml.safe_dump(script, sort_keys=False, default_flow_style=None, width=120)
+    Path(path).write_text(text, encoding="utf-8")
+
+
+def relative_rig_path(rig_path: str | Path, script_path: str | Path) -> str:
+    """The rig path as seen from the script's folder (scripts resolve ``rig:`` relative to themselves);
+    absolute when the relative path would climb more than two folders."""
+    rig, folder = Path(rig_path).resolve(), Path(script_path).resolve().parent
+    try:
+        rel = os.path.relpath(rig, folder)
+    except ValueError:  # pragma: no cover - other drive on Windows
+        return str(rig)
+    return str(rig) if Path(rel).parts[:3] == ("..", "..", "..") else rel

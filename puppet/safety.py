@@ -1,0 +1,291 @@
+"""The safety layer: every goal any path sends (scripts, IK, replay, teleop) passes through here.
+
+Pure and clock-agnostic: callers pass the time ``t`` [s] of each frame (the runtime's virtual or wall clock).
+
+Guarantees, per servo-driven DoF:
+* goals stay inside the DoF's limits intersected with the servo's position range, enforced on the final
+  **ticks** (the tick range is rounded inwards), so quantisation cannot push a goal outside;
+* successive goals move no faster than ``max_velocity`` and (while the target is reachable) accelerate no
+  harder than ``max_acceleration``; the step uses ``min(t - t_prev, MAX_STEP)``, so a stalled caller cannot
+  make a goal jump;
+* the first goals ramp from the present positions read at start-up over at least ``startup_duration``
+  (smoothstep), so no stale goal is ever jumped to;
+* an engaged emergency stop refuses every frame (``EmergencyStop``) until released, and a release restarts
+  the start-up ramp from fresh present positions.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from puppet.errors import EmergencyStop, SafetyError, UnknownNameError
+from puppet.servos.units import JointMapping
+
+if TYPE_CHECKING:
+    from puppet.rig.model import Rig
+
+#: longest time step [s] the slew limiter credits between two frames
+MAX_STEP = 0.1
+
+
+@dataclass(frozen=True)
+class DofLimit:
+    """The motion envelope of one servo-driven DoF.
+
+    Attributes:
+        name: DoF name.
+        mapping: joint value <-> ticks.
+        lower, upper: effective position limits [rad or m] (joint limits intersected with the servo range).
+        tick_lo, tick_hi: the same limits as goal ticks, rounded inwards (``tick_lo <= tick_hi``).
+        max_velocity: slew limit [rad/s or m/s] (``inf`` = none).
+        max_acceleration: [rad/s^2 or m/s^2] (``inf`` = none).
+    """
+
+    name: str
+    mapping: JointMapping
+    lower: float
+    upper: float
+    tick_lo: int
+    tick_hi: int
+    max_velocity: float = math.inf
+    max_acceleration: float = math.inf
+
+    def clamp(self, q: float) -> float:
+        """Clip a joint value [rad or m] into [lower, upper]."""
+        return min(max(q, self.lower), self.upper)
+
+    def to_ticks(self, q: float) -> int:
+        """Joint value [rad or m] -> goal tick, clipped into [tick_lo, tick_hi] (the last guard)."""
+        return min(max(self.mapping.to_ticks(q), self.tick_lo), self.tick_hi)
+
+
+def make_limit(name: str, mapping: JointMapping, lower: float, upper: float,
+               max_velocity: float = math.inf, max_acceleration: float = math.inf) -> DofLimit:
+    """Intersect a DoF's limits [rad or m] with its servo's reachable range and round the ticks inwards.
+
+    Raises ``SafetyError`` when the intersection is empty or a rate limit is not positive."""
+    lo_j, hi_j = mapping.joint_range()
+    lower, upper = max(lower, lo_j), min(upper, hi_j)
+    if not lower <= upper:
+        raise SafetyError(f"DoF {name!r}: its limits do not overlap the servo's range "
+                          f"[{lo_j:.4g}, {hi_j:.4g}]")
+    for what, v in (("max_velocity", max_velocity), ("max_acceleration", max_acceleration)):
+        if not v > 0:
+            raise SafetyError(f"DoF {name!r}: {what} must be > 0, got {v}")
+    ta, tb = (mapping.zero + mapping.scale * q for q in (lower, upper))
+    t_lo, t_hi = min(ta, tb), max(ta, tb)
+    tick_lo = max(math.ceil(t_lo - 1e-9), mapping.model.position[0])
+    tick_hi = min(math.floor(t_hi + 1e-9), mapping.model.position[1])
+    if tick_lo > tick_hi:  # the limits fall between two ticks: allow the nearest one
+        tick_lo = tick_hi = mapping.clamp_ticks(round((t_lo + t_hi) / 2))
+    # the joint limits, re-expressed on the tick grid so that clamp() and to_ticks() agree
+    qa, qb = mapping.to_joint(tick_lo), mapping.to_joint(tick_hi)
+    lower, upper = max(lower, min(qa, qb)), min(upper, max(qa, qb))
+    if lower > upper:
+        lower = upper = (qa + qb) / 2
+    return DofLimit(name, mapping, lower, upper, tick_lo, tick_hi, max_velocity, max_acceleration)
+
+
+def limits_from_rig(rig: "Rig") -> dict[str, DofLimit]:
+    """The ``DofLimit`` of every servo-driven DoF of a rig (skeleton limits, servo range, safety rates)."""
+    sk = rig.skeleton
+    index = {n: i for i, n in enumerate(sk.dof_names)}
+    out = {}
+    for dof, servo in rig.servos.items():
+        i = index[dof]
+        out[dof] = make_limit(dof, servo.mapping, float(sk.lower[i]), float(sk.upper[i]),
+                              float(rig.safety.max_velocity.get(dof, math.inf)),
+                              float(rig.safety.max_acceleration.get(dof, math.inf)))
+    return out
+
+
+def smoothstep(s: float) -> float:
+    """Cubic ease 3s^2 - 2s^3 on [0, 1] (clipped); peak slope 1.5, peak curvature 6."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def ramp_duration(start: Mapping[str, float], goal: Mapping[str, float], limits: Mapping[str, DofLimit],
+                  minimum: float = 0.0) -> float:
+    """Shortest smoothstep ramp [s] from ``start`` to ``goal`` [rad or m] that respects every DoF's velocity
+    (peak 1.5 d/T) and acceleration (peak 6 d/T^2) limits, and at least ``minimum``."""
+    duration = minimum
+    for dof, b in goal.items():
+        lim = limits[dof]
+        d = abs(lim.clamp(b) - lim.clamp(start.get(dof, b)))
+        if d == 0:
+            continue
+        if math.isfinite(lim.max_velocity):
+            duration = max(duration, 1.5 * d / lim.max_velocity)
+        if math.isfinite(lim.max_acceleration):
+            duration = max(duration, math.sqrt(6.0 * d / lim.max_acceleration))
+    return duration
+
+
+def _braking_speed(distance: float, amax: float, dt: float) -> float:
+    """The highest speed [unit/s] for the next step of length ``dt`` from which the goal can still stop
+    exactly ``distance`` ahead, decelerating by at most ``amax * dt`` per step (discrete, so the last step
+    lands on the target without exceeding the acceleration limit)."""
+    if not math.isfinite(amax):
+        return math.inf
+    u = amax * dt
+    steps = distance / dt                       # distance in units of (speed * dt)
+    k = math.floor((math.sqrt(1.0 + 8.0 * steps / u) - 1.0) / 2.0)
+    r = (steps - u * k * (k + 1) / 2.0) / (k + 1)
+    return k * u + min(max(r, 0.0), u)
+
+
+@dataclass
+class SafeFrame:
+    """The outcome of one frame through the safety layer.
+
+    Attributes:
+        goals: DoF -> goal sent [rad or m] (on the tick grid's limits).
+        ticks: DoF -> goal tick sent.
+        clamped: DoFs whose target was outside the limits.
+        slew_limited: DoFs whose goal was held back by the velocity/acceleration limits or the start-up ramp.
+    """
+
+    goals: dict[str, float]
+    ticks: dict[str, int]
+    clamped: set[str] = field(default_factory=set)
+    slew_limited: set[str] = field(default_factory=set)
+
+
+class SafetyLayer:
+    """Stateful per-frame guard for one live rig (see the module docstring for the guarantees)."""
+
+    def __init__(self, limits: Mapping[str, DofLimit], startup_duration: float = 1.0) -> None:
+        """``limits``: DoF -> DofLimit; ``startup_duration``: minimum ramp-in time [s]."""
+        self.limits = dict(limits)
+        self.startup_duration = max(float(startup_duration), 0.0)
+        self._goal: dict[str, float] = {}
+        self._vel: dict[str, float] = {}
+        self._t: float | None = None
+        self._origin: dict[str, float] | None = None
+        self._ramp_t0: float | None = None
+        self._estop = False
+        self._started = False
+
+    # --- state -------------------------------------------------------------------------------------
+    @property
+    def started(self) -> bool:
+        """Whether ``start`` has been called (present positions known)."""
+        return self._started
+
+    @property
+    def engaged(self) -> bool:
+        """Whether the emergency stop is engaged."""
+        return self._estop
+
+    @property
+    def ramping(self) -> bool:
+        """Whether the start-up ramp is still pending or running."""
+        return self._origin is not None
+
+    def last_goals(self) -> dict[str, float]:
+        """The goals of the last frame [rad or m] (the start-up positions before any frame)."""
+        return dict(self._goal)
+
+    def start(self, present: Mapping[str, float]) -> dict[str, int]:
+        """Begin (or restart) from the present positions [rad or m]: the next frames ramp from there over at
+        least ``startup_duration``. Returns the hold ticks (present positions clamped into the limits),
+        which the caller may send as the first goal so that the servos hold where they are."""
+        self._check_names(present)
+        missing = set(self.limits) - set(present)
+        if missing:
+            raise SafetyError(f"start-up needs the present position of every DoF; missing: "
+                              f"{', '.join(sorted(missing))}")
+        self._goal = {d: self.limits[d].clamp(float(v)) for d, v in present.items()}
+        self._vel = {d: 0.0 for d in self._goal}
+        self._origin = dict(self._goal)
+        self._ramp_t0 = None
+        self._t = None
+        self._started = True
+        return {d: self.limits[d].to_ticks(q) for d, q in self._goal.items()}
+
+    def estop(self) -> None:
+        """Engage the emergency stop: every further ``step`` raises ``EmergencyStop``."""
+        self._estop = True
+
+    def release(self, present: Mapping[str, float]) -> dict[str, int]:
+        """Release the emergency stop and restart the ramp from ``present`` [rad or m] (see ``start``)."""
+        self._estop = False
+        return self.start(present)
+
+    # --- the frame ---------------------------------------------------------------------------------
+    def step(self, target: Mapping[str, float], t: float) -> SafeFrame:
+        """One frame: ``target`` DoF -> value [rad or m] (DoFs left out keep their goal) at time ``t`` [s].
+
+        Raises ``EmergencyStop`` when engaged, ``SafetyError`` before ``start`` or for a non-finite target,
+        ``UnknownNameError`` for a DoF that is not servo-driven."""
+        if self._estop:
+            raise EmergencyStop("emergency stop engaged: no goal is sent until it is released")
+        if not self._started:
+            raise SafetyError("the safety layer has not been started from present positions")
+        self._check_names(target)
+        for d, v in target.items():
+            if not math.isfinite(v):
+                raise SafetyError(f"DoF {d!r}: non-finite target {v!r}")
+        dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), MAX_STEP)
+        if self._t is None or t > self._t:
+            self._t = t
+        frame = SafeFrame({}, {})
+        wanted = dict(self._goal)
+        for d, v in target.items():
+            c = self.limits[d].clamp(float(v))
+            if c != float(v):
+                frame.clamped.add(d)
+            wanted[d] = c
+        if self._origin is not None:
+            wanted = self._apply_ramp(wanted, t, frame)
+        for d, lim in self.limits.items():
+            q, v = self._slew(lim, self._goal[d], self._vel[d], wanted[d], dt)
+            if abs(q - wanted[d]) > 1e-12:
+                frame.slew_limited.add(d)
+            self._vel[d] = (q - self._goal[d]) / dt if dt > 0 else 0.0
+            self._goal[d] = q
+            frame.goals[d] = q
+            frame.ticks[d] = lim.to_ticks(q)
+        return frame
+
+    def _apply_ramp(self, wanted: dict[str, float], t: float, frame: SafeFrame) -> dict[str, float]:
+        if self._ramp_t0 is None:
+            self._ramp_t0 = t
+        if self.startup_duration <= 0:
+            self._origin = None
+            return wanted
+        s = smoothstep((t - self._ramp_t0) / self.startup_duration)
+        if s >= 1.0:
+            self._origin = None
+            return wanted
+        out = {}
+        for d, w in wanted.items():
+            o = self._origin[d]
+            out[d] = o + s * (w - o)
+            if abs(out[d] - w) > 1e-12:
+                frame.slew_limited.add(d)
+        return out
+
+    @staticmethod
+    def _slew(lim: DofLimit, q: float, v: float, want: float, dt: float) -> tuple[float, float]:
+        """Advance goal ``q`` (velocity ``v``) toward ``want`` within the rate limits over ``dt``."""
+        if dt <= 0:
+            return q, v
+        e = want - q
+        vmax, amax = lim.max_velocity, lim.max_acceleration
+        if not math.isfinite(vmax) and not math.isfinite(amax):
+            return want, e / dt
+        speed = min(vmax, _braking_speed(abs(e), amax, dt), abs(e) / dt)
+        v_des = math.copysign(speed, e)
+        if math.isfinite(amax):
+            v_des = min(max(v_des, v - amax * dt), v + amax * dt)
+        v_des = min(max(v_des, -vmax), vmax)
+        return lim.clamp(q + v_des * dt), v_des
+
+    def _check_names(self, values: Mapping[str, float]) -> None:
+        for d in values:
+            if d not in self.limits:
+                raise UnknownNameError("servo-driven DoF", d, self.limits)

@@ -1,0 +1,67 @@
+"""Fixtures for the firmware_sim tests: buses, vendor-SDK ports in-process and over a pty."""
+from __future__ import annotations
+
+import pytest
+
+import firmware_sim
+
+
+class VirtualClock:
+    """A clock the test advances by hand [s]."""
+
+    def __init__(self, t: float = 100.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+
+
+@pytest.fixture
+def vclock() -> VirtualClock:
+    return VirtualClock()
+
+
+@pytest.fixture
+def make_bus():
+    """Factory ``make_bus(servos, **kwargs)``; every bus is closed after the test."""
+    buses = []
+
+    def make(servos, **kwargs):
+        bus = firmware_sim.SimBus(servos, **kwargs)
+        buses.append(bus)
+        return bus
+
+    yield make
+    for bus in buses:
+        bus.close()
+
+
+@pytest.fixture
+def sdk_port():
+    """Factory ``sdk_port(sdk_module, bus, baud=1_000_000, pty=False)`` -> an opened PortHandler,
+    in-process (``sim://``) or through a pty served for the test."""
+    opened = []
+
+    def make(sdk, bus, baud=1_000_000, pty=False):
+        if pty:
+            server = firmware_sim.serve_pty(bus)
+            ph = sdk.PortHandler(server.path)
+            ph.baudrate = baud
+            assert ph.openPort()
+            opened.append((ph, server))
+        else:
+            ph = firmware_sim.attach_sdk_port(sdk.PortHandler("sim"), bus, baud)
+            opened.append((ph, None))
+        return ph
+
+    yield make
+    for ph, server in opened:
+        try:
+            ph.closePort()
+        except Exception:  # noqa: BLE001
+            pass
+        if server is not None:
+            server.close()

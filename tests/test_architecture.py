@@ -1,0 +1,60 @@
+"""The dependency rules of ../shared/ARCHITECTURE.md, checked on the source tree."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[1]
+
+
+def imports_of(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+    return out
+
+
+def files(package: str) -> list[Path]:
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+def test_firmware_sim_never_imports_puppet():
+    bad = [str(p) for p in files("firmware_sim") if any(m.split(".")[0] == "puppet" for m in imports_of(p))]
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("package,forbidden", [
+    ("puppet/kinematics", ("puppet.bus", "puppet.servos", "puppet.runtime", "puppet.safety", "puppet.motion")),
+    ("puppet/bus", ("puppet.kinematics", "puppet.motion", "puppet.runtime")),
+    ("puppet/servos", ("puppet.rig", "puppet.bus", "puppet.kinematics")),
+])
+def test_layer_rules(package, forbidden):
+    bad = [(str(p), m) for p in files(package) for m in imports_of(p) if m.startswith(forbidden)]
+    assert not bad, bad
+
+
+def test_vendor_sdks_only_inside_puppet_bus():
+    bad = [(str(p), m) for p in files("puppet") for m in imports_of(p)
+           if m.split(".")[0] in ("dynamixel_sdk", "scservo_sdk") and "puppet/bus/" not in p.as_posix()]
+    assert not bad, bad
+
+
+def test_firmware_sim_imported_in_one_place_only():
+    users = sorted({str(p.relative_to(ROOT)) for p in files("puppet")
+                    if any(m.split(".")[0] == "firmware_sim" for m in imports_of(p))})
+    assert len(users) <= 1, users
+
+
+def test_star_import_exports_exist():
+    namespace: dict = {}
+    exec("from puppet import *", namespace)  # noqa: S102
+    import puppet
+
+    for name in puppet.__all__:
+        assert name in namespace, name
