@@ -63,7 +63,8 @@ class Stats:
     def row(self) -> tuple[float, float, float, str, int]:
         t = np.array(self.times) * 1e3
         it = f"{np.median(self.iters):.0f}" if self.iters else "-"
-        return float(np.median(t)), float(np.percentile(t, 95)), 100.0 * float(np.mean(self.ok)), it, self.limit_violations
+        return (float(np.median(t)), float(np.percentile(t, 95)), 100.0 * float(np.mean(self.ok)), it,
+                self.limit_violations)
 
 
 # ------------------------------------------------------------------------------------------- cases
@@ -100,7 +101,8 @@ def make_cases() -> list[Case]:
 
 def random_q(sk: Skeleton, rng: np.random.Generator) -> np.ndarray:
     span = np.where(sk.rotational, math.pi, 0.3)
-    return rng.uniform(np.where(np.isfinite(sk.lower), sk.lower, -span), np.where(np.isfinite(sk.upper), sk.upper, span))
+    return rng.uniform(np.where(np.isfinite(sk.lower), sk.lower, -span),
+                       np.where(np.isfinite(sk.upper), sk.upper, span))
 
 
 def success(case: Case, q: np.ndarray, targets: dict[str, np.ndarray]) -> tuple[bool, bool]:
@@ -110,7 +112,8 @@ def success(case: Case, q: np.ndarray, targets: dict[str, np.ndarray]) -> tuple[
     met = True
     for name, T in targets.items():
         if T.shape == (4, 4):
-            met &= bool(np.linalg.norm(F[name][:3, 3] - T[:3, 3]) <= PTOL and rotation_angle(F[name][:3, :3], T[:3, :3]) <= OTOL)
+            met &= bool(np.linalg.norm(F[name][:3, 3] - T[:3, 3]) <= PTOL
+                        and rotation_angle(F[name][:3, :3], T[:3, :3]) <= OTOL)
         else:
             met &= bool(np.linalg.norm(F[name][:3, 3] - T) <= PTOL)
     inside = bool(np.all(q >= sk.lower - 1e-9) and np.all(q <= sk.upper + 1e-9))
@@ -315,7 +318,10 @@ def run(n: int, seed: int, use_ikpy: bool, use_pin: bool, only: str | None = Non
         for mode in ("rest", "tracking"):
             stats = {k: Stats() for k in solvers}
             for name, s in solvers.items():       # warm-up (caches, imports)
-                s.solve(case, *problems[0]) if name == "puppet" else s.solve(problems[0][0], case.rest)  # type: ignore[attr-defined]
+                if name == "puppet":
+                    s.solve(case, *problems[0])  # type: ignore[attr-defined]
+                else:
+                    s.solve(problems[0][0], case.rest)  # type: ignore[attr-defined]
             gc.collect()
             gc.disable()
             try:
@@ -347,7 +353,8 @@ def run(n: int, seed: int, use_ikpy: bool, use_pin: bool, only: str | None = Non
 
 def report(results: list[tuple[Case, str, dict[str, Stats]]], n: int) -> bool:
     print(f"\n{n} targets per case; success = within {PTOL:g} m and {OTOL:g} rad and inside the joint limits\n")
-    print("| case | seed | solver | median [ms] | p95 [ms] | success [%] | iterations (median) | limit violations | median vs puppet |")
+    print("| case | seed | solver | median [ms] | p95 [ms] | success [%] | iterations (median) "
+          "| limit violations | median vs puppet |")
     print("|---|---|---|---:|---:|---:|---:|---:|---:|")
     all_ok = True
     checks = []

@@ -15,7 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from puppet.bus import Bus, open_bus
+from puppet.bus import Bus, ReadResult, open_bus
 from puppet.bus.port import latency_warning
 from puppet.bus.wire import bus_frame_time
 from puppet.errors import (BusError, BusInitError, BusTimeoutError, ConfigError, PuppetError, SafetyError,
@@ -30,6 +30,8 @@ if TYPE_CHECKING:
 DEFAULT_RATE = 100.0
 #: Dynamixel Bus Watchdog unit [s]
 WATCHDOG_UNIT = 0.02
+#: how often a servo that stopped answering is probed again by the group reads [s]
+PROBE_INTERVAL = 1.0
 
 
 @dataclass
@@ -103,6 +105,7 @@ class LiveRig:
         self._stop = threading.Event()
         self.last_positions: dict[str, float] = {}
         self.errors: dict[str, str] = {}
+        self._absent: dict[str, dict[int, float]] = {}
 
     # ------------------------------------------------------------------ clock
     def now(self) -> float:
@@ -176,6 +179,7 @@ class LiveRig:
             if number != s.model.model_number:
                 raise BusInitError(f"bus {name!r}: servo {s.id} (DoF {s.dof}) reports model number {number}, "
                                    f"the rig says {s.model.name} ({s.model.model_number})")
+            self._check_mode(name, bus, s)
             if bus.has_register(s.id, "return_delay_time"):
                 rdt = bus.read(s.id, "return_delay_time")
                 if rdt != 0:
@@ -186,6 +190,25 @@ class LiveRig:
                             f"read) and cannot be set to 0 while torque is on; run `puppet torque RIG off` first")
                     else:
                         bus.write(s.id, "return_delay_time", 0)
+
+    def _check_mode(self, name: str, bus: Bus, s: Any) -> None:
+        """The servo must be in (single-turn) position control; set it when torque is off, else refuse."""
+        mode = s.model.position_mode
+        if mode is not None and bus.has_register(s.id, "operating_mode"):
+            current = bus.read(s.id, "operating_mode")
+            if current != mode:
+                if bus.read(s.id, "torque_enable"):
+                    raise BusInitError(f"bus {name!r} servo {s.id} (DoF {s.dof}): Operating Mode is {current}, "
+                                       f"position control is {mode}; cannot change it while torque is on "
+                                       f"(run `puppet torque RIG off` first)")
+                bus.write(s.id, "operating_mode", mode)
+                self.diagnostics.append(f"bus {name!r} servo {s.id}: Operating Mode {current} -> {mode} "
+                                        f"(position control)")
+        elif s.model.name == "AX-12A":
+            cw, ccw = bus.read(s.id, "min_position_limit"), bus.read(s.id, "max_position_limit")
+            if cw == 0 and ccw == 0:
+                raise BusInitError(f"bus {name!r} servo {s.id} (DoF {s.dof}): AX-12A is in wheel mode (CW and "
+                                   f"CCW angle limits both 0); set the angle limits for joint mode")
 
     def _arm(self, name: str, bus: Bus, hold: Mapping[str, int], watchdog: bool = True) -> None:
         ids = self._ids(name)
@@ -235,11 +258,23 @@ class LiveRig:
         ids = self._ids(name)
         if not ids:
             return {}, {}, {}
-        res = bus.sync_read("present_position", list(ids))
+        # a servo that stopped answering is left out of the group read and probed once per PROBE_INTERVAL,
+        # so a dead servo costs one timeout per interval instead of one per frame
+        absent = self._absent.setdefault(name, {})
+        now = self.now()
+        ask = [sid for sid in ids if sid not in absent or now >= absent[sid]]
+        res = bus.sync_read("present_position", ask) if ask else ReadResult()
+        for sid in res.missing:
+            absent[sid] = now + PROBE_INTERVAL
+        for sid in res.values:
+            absent.pop(sid, None)
         pos = {}
         for sid, ticks in res.values.items():
             pos[ids[sid]] = self.rig.servos[ids[sid]].mapping.to_joint_unwrapped(ticks)
         missing = {ids[sid]: why for sid, why in res.missing.items()}
+        for sid in absent:
+            if sid not in res.missing and sid in ids:
+                missing[ids[sid]] = f"not answering (probed every {PROBE_INTERVAL:g} s)"
         alarms = {ids[sid]: describe_status_error(bus.protocol, e) for sid, e in res.alarms.items()}
         return pos, missing, alarms
 
@@ -556,6 +591,8 @@ class LiveRig:
         if self._closed:
             return
         self._stop.set()
+        if self._keepalive is not None:
+            self._keepalive.join(timeout=2.0)
         try:
             if self._started and run_exit:
                 if self.rig.safety.exit_pose and not self.safety.engaged:

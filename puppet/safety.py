@@ -7,7 +7,9 @@ Guarantees, per servo-driven DoF:
   **ticks** (the tick range is rounded inwards), so quantisation cannot push a goal outside;
 * successive goals move no faster than ``max_velocity`` and (while the target is reachable) accelerate no
   harder than ``max_acceleration``; the step uses ``min(t - t_prev, MAX_STEP)``, so a stalled caller cannot
-  make a goal jump;
+  make a goal jump; a goal never approaches a limit faster than it can stop there;
+* a target that itself moves within those limits is passed through unchanged (the limiter follows the
+  target's own velocity and brakes only on the gap to it), so smooth motion is not made to lag;
 * the first goals ramp from the present positions read at start-up over at least ``startup_duration``
   (smoothstep), so no stale goal is ever jumped to;
 * an engaged emergency stop refuses every frame (``EmergencyStop``) until released, and a release restarts
@@ -124,6 +126,18 @@ def ramp_duration(start: Mapping[str, float], goal: Mapping[str, float], limits:
     return duration
 
 
+def _stopping_distance(speed: float, amax: float, dt: float) -> float:
+    """How far a goal moving at ``speed`` [unit/s] travels while braking by ``amax * dt`` per step (the
+    inverse of ``_braking_speed``); 0 when the acceleration is unlimited."""
+    speed = abs(speed)
+    if not math.isfinite(amax) or speed == 0.0:
+        return 0.0
+    u = amax * dt
+    n = math.floor(speed / u)
+    r = speed - n * u
+    return dt * (n + 1) * (r + n * u / 2.0)
+
+
 def _braking_speed(distance: float, amax: float, dt: float) -> float:
     """The highest speed [unit/s] for the next step of length ``dt`` from which the goal can still stop
     exactly ``distance`` ahead, decelerating by at most ``amax * dt`` per step (discrete, so the last step
@@ -163,6 +177,7 @@ class SafetyLayer:
         self.startup_duration = max(float(startup_duration), 0.0)
         self._goal: dict[str, float] = {}
         self._vel: dict[str, float] = {}
+        self._want: dict[str, float] | None = None
         self._t: float | None = None
         self._origin: dict[str, float] | None = None
         self._ramp_t0: float | None = None
@@ -201,6 +216,7 @@ class SafetyLayer:
         self._goal = {d: self.limits[d].clamp(float(v)) for d, v in present.items()}
         self._vel = {d: 0.0 for d in self._goal}
         self._origin = dict(self._goal)
+        self._want = None
         self._ramp_t0 = None
         self._t = None
         self._started = True
@@ -241,8 +257,11 @@ class SafetyLayer:
             wanted[d] = c
         if self._origin is not None:
             wanted = self._apply_ramp(wanted, t, frame)
+        previous = self._want
+        self._want = wanted
         for d, lim in self.limits.items():
-            q, v = self._slew(lim, self._goal[d], self._vel[d], wanted[d], dt)
+            v_target = (wanted[d] - previous[d]) / dt if previous is not None and dt > 0 else 0.0
+            q, v = self._slew(lim, self._goal[d], self._vel[d], wanted[d], v_target, dt)
             if abs(q - wanted[d]) > 1e-12:
                 frame.slew_limited.add(d)
             self._vel[d] = (q - self._goal[d]) / dt if dt > 0 else 0.0
@@ -270,19 +289,35 @@ class SafetyLayer:
         return out
 
     @staticmethod
-    def _slew(lim: DofLimit, q: float, v: float, want: float, dt: float) -> tuple[float, float]:
-        """Advance goal ``q`` (velocity ``v``) toward ``want`` within the rate limits over ``dt``."""
+    def _slew(lim: DofLimit, q: float, v: float, want: float, v_target: float, dt: float) -> tuple[float, float]:
+        """Advance goal ``q`` (velocity ``v``) toward ``want`` (moving at ``v_target``) within the rate limits
+        over ``dt``. The goal follows the target's velocity and closes the gap at a speed from which it can
+        still stop on the target, never aiming past the point where the target itself could stop; it never
+        heads for a limit faster than it can stop at that limit."""
         if dt <= 0:
             return q, v
-        e = want - q
         vmax, amax = lim.max_velocity, lim.max_acceleration
         if not math.isfinite(vmax) and not math.isfinite(amax):
-            return want, e / dt
-        speed = min(vmax, _braking_speed(abs(e), amax, dt), abs(e) / dt)
-        v_des = math.copysign(speed, e)
+            return want, (want - q) / dt
+        v_ff = min(max(v_target, -vmax), vmax)
+        e = want - (q + v_ff * dt)  # the gap left after moving with the target for this step
+        closing = min(_braking_speed(abs(e), amax, dt), abs(e) / dt)
+        v_des = v_ff + math.copysign(closing, e)
+        # never aim past where the target itself could stop: an infeasible target costs lag, not overshoot
+        stop = want + math.copysign(_stopping_distance(v_ff, amax, dt), v_ff) - q
+        if v_des * stop > 0:
+            v_des = math.copysign(min(abs(v_des), _braking_speed(abs(stop), amax, dt)), v_des)
+        elif v_des != 0.0:
+            v_des = 0.0
         if math.isfinite(amax):
             v_des = min(max(v_des, v - amax * dt), v + amax * dt)
         v_des = min(max(v_des, -vmax), vmax)
+        if v_des > 0:  # the walls: position limits beat the acceleration window
+            room = lim.upper - q
+            v_des = min(v_des, _braking_speed(room, amax, dt), room / dt)
+        elif v_des < 0:
+            room = q - lim.lower
+            v_des = max(v_des, -_braking_speed(room, amax, dt), -room / dt)
         return lim.clamp(q + v_des * dt), v_des
 
     def _check_names(self, values: Mapping[str, float]) -> None:

@@ -36,6 +36,8 @@ joints:
     offset: [0.06, 0, 0.045]
     axis: [0, 1, 0]
     limits: [-40, 20]
+    max_velocity: 450           # eyelids are light and blinks are fast (XL330 no-load: 618 deg/s)
+    max_acceleration: 20000
     servo: {bus: head, id: 6, model: XL330-M288}
   lower_lid:
     parent: skull
@@ -43,6 +45,8 @@ joints:
     offset: [0.06, 0, 0.015]
     axis: [0, 1, 0]
     limits: [-20, 30]
+    max_velocity: 450
+    max_acceleration: 20000
     servo: {bus: head, id: 7, model: XL330-M288, direction: -1}
 effectors:
   chin: {joint: jaw, offset: [0.06, 0, -0.02]}

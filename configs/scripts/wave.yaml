@@ -19,12 +19,11 @@ tracks:
     interp: catmull-rom
     keyframes:
       - {at: 0.0, joints: {right_elbow: 0}}
-      - {at: 0.25, joints: {right_elbow: 20}}
-      - {at: 0.75, joints: {right_elbow: -20}}
-      - {at: 1.25, joints: {right_elbow: 20}}
-      - {at: 1.75, joints: {right_elbow: -20}}
-      - {at: 2.25, joints: {right_elbow: 20}}
-      - {at: 2.75, joints: {right_elbow: -10}}
+      - {at: 0.4, joints: {right_elbow: 20}}
+      - {at: 0.9, joints: {right_elbow: -20}}
+      - {at: 1.4, joints: {right_elbow: 20}}
+      - {at: 1.9, joints: {right_elbow: -20}}
+      - {at: 2.4, joints: {right_elbow: 15}}
       - {at: 3.0, joints: {right_elbow: 0}}
   - name: head
     steps:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import abc
 import threading
+import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -71,6 +72,10 @@ class BusCounters:
     bytes_rx: int = 0
 
 
+#: every Bus not yet closed (tests check that none leak)
+OPEN_BUSES: "weakref.WeakSet[Bus]" = weakref.WeakSet()
+
+
 def models_by_number(protocol: int | str) -> dict[int, ServoModel]:
     """Model number -> model, for the models that speak ``protocol``."""
     return {m.model_number: m for m in MODELS.values() if m.protocol == protocol}
@@ -107,6 +112,7 @@ class Bus(abc.ABC):
             if model.protocol != self.protocol:
                 raise BusError(f"bus {name!r}: servo {sid} is a {model.name} (protocol {model.protocol}), "
                                f"this bus speaks protocol {self.protocol}")
+        OPEN_BUSES.add(self)
 
     # ------------------------------------------------------------------ raw primitives (backends)
     @abc.abstractmethod
@@ -382,6 +388,7 @@ class Bus(abc.ABC):
         with self.lock:
             if not self._closed:
                 self._closed = True
+                OPEN_BUSES.discard(self)
                 self._close_port()
 
     @property

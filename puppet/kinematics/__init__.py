@@ -1,10 +1,11 @@
 """Kinematics: transforms, the Skeleton (FK, Jacobians) and the IK solver (pure numpy).
 
 Knows nothing of servos or buses. Units are SI: q in [rad] or [m], positions in [m], world frame.
+See docs/kinematics.md.
 """
-from puppet.kinematics.ik import IKResult, TargetResidual, solve_ik
+from puppet.kinematics.ik import IKOptions, IKResult, TargetResidual, solve_ik
 from puppet.kinematics.model import JOINT_TYPES, Dof, Effector, Joint
 from puppet.kinematics.skeleton import Skeleton, numeric_jacobian
 
-__all__ = ["Skeleton", "solve_ik", "IKResult", "TargetResidual", "numeric_jacobian",
+__all__ = ["Skeleton", "solve_ik", "IKResult", "IKOptions", "TargetResidual", "numeric_jacobian",
            "Joint", "Dof", "Effector", "JOINT_TYPES"]

@@ -83,8 +83,8 @@ class Chain:
         self.rot_k = np.array([chain_dof[int(k)] for k in rot_links], dtype=int)
         c0 = self.P[self.rot_links, :3, 0]
         c1 = self.P[self.rot_links, :3, 1]
-        self.rot_cos = np.concatenate((c0, c1), axis=1)            # (r, 6): columns 0, 1 times cos
-        self.rot_sin = np.concatenate((c1, -c0), axis=1)           # (r, 6): ... plus these times sin
+        # columns 0, 1 of P @ Rz(a) are Re(exp(i a) * (A - i B)) with A = [c0, c1], B = [c1, -c0]
+        self.rot_cs = np.concatenate((c0, c1), axis=1) - 1j * np.concatenate((c1, -c0), axis=1)   # (r, 6)
         flat = np.arange(self.n_links * 16).reshape(self.n_links, 4, 4)
         self.rot_flat = np.concatenate((flat[self.rot_links, :3, 0], flat[self.rot_links, :3, 1]),
                                        axis=1).ravel()
@@ -95,6 +95,16 @@ class Chain:
         self.has_rot = len(rot_links) > 0
         self.rot_all = bool(np.array_equal(self.rot_k, np.arange(self.k)))   # every chain DoF rotates
         self.has_trans = len(trans_links) > 0
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_buffers"]
+        state["cache"] = {}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._buffers = threading.local()
 
     def forward(self, qk: np.ndarray) -> np.ndarray:
         """World 4x4 transforms of the chain's links (m, 4, 4) for the chain DoF values ``qk``."""
@@ -107,7 +117,7 @@ class Chain:
         T, W, Tflat, steps = buf
         if self.has_rot:
             a = qk if self.rot_all else qk[self.rot_k]
-            Tflat[self.rot_flat] = (np.cos(a)[:, None] * self.rot_cos + np.sin(a)[:, None] * self.rot_sin).ravel()
+            Tflat[self.rot_flat] = (np.exp(1j * a)[:, None] * self.rot_cs).real.ravel()
         if self.has_trans:
             T[self.trans_links, :3, 3] = self.trans_p + qk[self.trans_k][:, None] * self.trans_z
         dot, copyto = np.dot, np.copyto

@@ -32,7 +32,7 @@ import numpy.typing as npt
 from puppet.errors import KinematicsError, UnknownNameError
 from puppet.kinematics.chain import Chain
 from puppet.kinematics.skeleton import Skeleton
-from puppet.kinematics.transforms import _log3, is_rotation
+from puppet.kinematics.transforms import _log3
 
 __all__ = ["solve_ik", "IKResult", "IKOptions", "TargetResidual"]
 
@@ -140,6 +140,22 @@ class _Problem:
     rotations: np.ndarray            # (t_pose, 3, 3) target rotations of the pose targets
     wp: np.ndarray                   # (t,) position weights
     wo: np.ndarray                   # (t_pose,) orientation weights (weight * orientation_weight)
+    key: tuple                       # (pose flags, weights) as plain tuples: the solver cache key
+
+
+def _is_rigid(a: np.ndarray, tol: float = 1e-5) -> bool:
+    """A 4x4 with an orthonormal, right-handed rotation block and last row 0 0 0 1 (plain floats: fast)."""
+    m = a.tolist()
+    if abs(m[3][0]) > tol or abs(m[3][1]) > tol or abs(m[3][2]) > tol or abs(m[3][3] - 1.0) > tol:
+        return False
+    (a0, a1, a2, _), (b0, b1, b2, _), (c0, c1, c2, _) = m[0], m[1], m[2]
+    for u, v, want in (((a0, a1, a2), (a0, a1, a2), 1.0), ((b0, b1, b2), (b0, b1, b2), 1.0),
+                       ((c0, c1, c2), (c0, c1, c2), 1.0), ((a0, a1, a2), (b0, b1, b2), 0.0),
+                       ((a0, a1, a2), (c0, c1, c2), 0.0), ((b0, b1, b2), (c0, c1, c2), 0.0)):
+        if abs(u[0] * v[0] + u[1] * v[1] + u[2] * v[2] - want) > tol:
+            return False
+    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
+    return det > 0.0
 
 
 def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opts: IKOptions) -> _Problem:
@@ -173,7 +189,7 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opt
             pose.append(False)
             poss.append(a)
         elif a.shape == (4, 4):
-            if not np.allclose(a[3], [0, 0, 0, 1]) or not is_rotation(a[:3, :3], 1e-5):
+            if not _is_rigid(a):
                 raise KinematicsError(f"target {name!r}: a 4x4 target must be a rigid transform "
                                       "(rotation block orthonormal with det +1, last row 0 0 0 1)")
             pose.append(True)
@@ -185,7 +201,8 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opt
                                   f"(pose), got shape {a.shape}")
         wp.append(float(w))
     return _Problem(chain, np.array(pose, dtype=bool), np.array(poss),
-                    np.array(rots).reshape(len(rots), 3, 3), np.array(wp), np.array(wo))
+                    np.array(rots).reshape(len(rots), 3, 3), np.array(wp), np.array(wo),
+                    (tuple(pose), tuple(wp), tuple(wo)))
 
 
 class _Static:
@@ -211,6 +228,7 @@ class _Static:
         self.ang_scale = ((ch.mask[pb.pose] & ch.rot) * pb.wo[:, None])[:, None, :]   # (tp, 1, k)
         self.wp_col = pb.wp[:, None]
         self.unit_wp = bool(np.all(pb.wp == 1.0))
+        self.wo_list = pb.wo.tolist()
         self.scale_lin = not (self.unit_wp and ch.mask.all())
         # flat indices into the (links, 4, 4) transforms: axes z, origins o of the DoF links, frame
         # positions p, in the component orders (y, z, x) and (z, x, y) used by the cross product
@@ -244,7 +262,7 @@ class _Solver:
 
     def __init__(self, sk: Skeleton, pb: _Problem, opts: IKOptions, rest: np.ndarray) -> None:
         ch = pb.chain
-        key = (tuple(pb.pose), tuple(pb.wp), tuple(pb.wo))
+        key = pb.key
         cache = ch.cache.setdefault("ik", {})
         st = cache.get(key)
         if st is None:
@@ -268,12 +286,15 @@ class _Solver:
         e[:3 * self.t] = ep
         oerr = np.empty(self.n_pose)
         M = pb.rotations @ W[self.pose_fi, :3, :3].transpose(0, 2, 1)
-        for i in range(self.n_pose):
-            m = M[i].tolist()
-            r = _log3(*m[0], *m[1], *m[2])
-            oerr[i] = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+        wo = self.wo_list
+        for i, m in enumerate(M.tolist()):
+            rx, ry, rz = _log3(*m[0], *m[1], *m[2])
+            oerr[i] = math.sqrt(rx * rx + ry * ry + rz * rz)
             o = 3 * (self.t + i)
-            e[o:o + 3] = r * pb.wo[i]
+            w = wo[i]
+            e[o] = rx * w
+            e[o + 1] = ry * w
+            e[o + 2] = rz * w
         return e, perr, oerr
 
     def ratio(self, perr: np.ndarray, oerr: np.ndarray) -> float:
@@ -317,8 +338,9 @@ class _Solver:
         redundant = len(qk) > self.m // 2
         minimum, maximum, absolute = np.minimum, np.maximum, np.abs
         two_pi = 2.0 * math.pi
-        # may some DoF sit on a limit? (only after a step was clipped, or at the start)
-        maybe_at_limit = bool(((qk <= lo) | (qk >= hi)).any())
+        # which DoFs sit on a limit (None: none); known exactly from the clipping of each step
+        at_lo, at_hi = qk <= lo, qk >= hi
+        at_limit = (at_lo, at_hi) if (at_lo.any() or at_hi.any()) else None
         it = 0
         stall = 0
         while True:
@@ -329,9 +351,8 @@ class _Solver:
             it += 1
             J = jacobian(W)
             free = None
-            if maybe_at_limit:
-                at_lo = qk <= lo
-                at_hi = qk >= hi
+            if at_limit is not None:
+                at_lo, at_hi = at_limit
                 g = e @ J
                 blocked = pinned | (at_lo & (g < 0)) | (at_hi & (g > 0))
                 if any_wrap:
@@ -350,21 +371,24 @@ class _Solver:
             if lam < 0.0:    # first step: damp less when the expected step (~|e| / s_max [rad]) is small
                 lam = opts.damping * min(1.0, math.sqrt(cost / scale2) / _FULL_DAMPING_STEP) ** 2
                 lam = max(lam, _LAMBDA_MIN)
-            use_null = gain > 0.0 and redundant and ratio > 10.0
+            use_null = gain > 0.0 and redundant and ratio > _NULL_FAR
             if use_null:
                 zf = gain * (self.rest - qk)
                 if free is not None:
                     zf = zf[free]
-                Vtz = Vt @ zf
+                nz = float(zf @ zf)
+                use_null = nz > 0.0
+                sUte, s2Vtz = s * Ute, s2 * (Vt @ zf)
             while True:
                 d = s2 + (lam * lam * scale2)
-                dq = (s / d * Ute) @ Vt
                 if use_null:
-                    dn = zf - (s2 / d * Vtz) @ Vt
-                    nd, nt = float(dn @ dn), _NULL_CAP2 * float(dq @ dq)
-                    if nd > nt:                       # the secondary goal never outweighs the task step
-                        dn *= math.sqrt(nt / nd)
-                    dq += dn
+                    # dq = J+ e + (I - J+ J) a z, a <= 1 keeping |a z| (>= its projection) under
+                    # _NULL_CAP of the task step: the secondary goal never outweighs the task
+                    t = sUte / d
+                    a = min(1.0, math.sqrt(_NULL_CAP2 * float(t @ t) / nz))
+                    dq = (t - (a / d) * s2Vtz) @ Vt + a * zf
+                else:
+                    dq = (s / d * Ute) @ Vt
                 mx = float(absolute(dq).max())
                 if mx > max_step:
                     dq *= max_step / mx
@@ -373,18 +397,21 @@ class _Solver:
                 else:
                     qn = qk.copy()
                     qn[free] += dq
-                if any_wrap:
-                    over, under = qn > hi, qn < lo
-                    if over.any() or under.any():
-                        qn = qn - two_pi * (wrap & over) + two_pi * (wrap & under)
-                qc = minimum(maximum(qn, lo), hi)
-                clipped = bool((qc != qn).any())
+                below, above = qn <= lo, qn >= hi
+                if below.any() or above.any():
+                    if any_wrap:                      # full-turn rotations wrap around instead
+                        qn = qn - two_pi * (wrap & (qn > hi)) + two_pi * (wrap & (qn < lo))
+                        below, above = qn <= lo, qn >= hi
+                    qc = minimum(maximum(qn, lo), hi)
+                    limits_now = (below, above) if (below.any() or above.any()) else None
+                else:
+                    qc, limits_now = qn, None
                 Wn = forward(qc)
                 en, pn, on = residual(Wn)
                 cn = float(en @ en)
                 if cn < cost:
                     qk, W, e, perr, oerr, cost = qc, Wn, en, pn, on, cn
-                    maybe_at_limit = clipped or (maybe_at_limit and free is not None)
+                    at_limit = limits_now
                     new_ratio = self.ratio(perr, oerr)
                     stall = stall + 1 if new_ratio > _STALL_RATIO * ratio else 0
                     ratio = new_ratio
@@ -408,6 +435,7 @@ class _Solver:
 
 
 _NO_ERR = np.zeros(1)
+_NULL_FAR = 10.0     # the null-space term acts while the worst error exceeds this many tolerances
 _NULL_CAP2 = 0.25   # the null-space step is at most half as long as the task step
 
 

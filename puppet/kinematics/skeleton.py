@@ -25,7 +25,7 @@ from puppet.kinematics.model import JOINT_TYPES, Dof, Effector, Joint
 from puppet.kinematics.chain import KIND_FIXED, KIND_ROT, KIND_TRANS, Chain
 from puppet.kinematics.transforms import is_rotation, rotation_log
 
-__all__ = ["Skeleton", "JacobianKind"]
+__all__ = ["Skeleton", "JacobianKind", "numeric_jacobian"]
 
 JacobianKind = Literal["position", "pose"]
 
@@ -217,6 +217,16 @@ class Skeleton:
         if bad:
             raise KinematicsError(f"rest: outside the joint limits for DoF(s) {', '.join(bad)}")
         return self.clip(r)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_chains"] = {}                  # caches (with per-thread buffers) are rebuilt on demand
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        for a in (self.lower, self.upper, self.rest, self.rotational):
+            a.flags.writeable = False
 
     # ------------------------------------------------------------------------------------ basics
     @property

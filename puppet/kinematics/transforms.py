@@ -153,19 +153,21 @@ def rotation_log(R: npt.ArrayLike) -> np.ndarray:
     Accurate near 0 (first-order series) and near pi (axis from the symmetric part).
     """
     m = np.asarray(R, dtype=float)
-    return _log3(m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2], m[2, 0], m[2, 1], m[2, 2])
+    if m.shape != (3, 3):
+        raise KinematicsError(f"rotation matrix: expected a 3x3 matrix, got shape {m.shape}")
+    return np.array(_log3(*m.ravel().tolist()))
 
 
 def _log3(m00: float, m01: float, m02: float, m10: float, m11: float, m12: float,
-          m20: float, m21: float, m22: float) -> np.ndarray:
-    """Rotation vector of the matrix given by its entries (the hot path of IK: plain floats)."""
+          m20: float, m21: float, m22: float) -> tuple[float, float, float]:
+    """Rotation vector of the matrix given by its entries (the hot path of IK: plain floats in and out)."""
     vx, vy, vz = m21 - m12, m02 - m20, m10 - m01          # 2 sin(theta) * axis
     c = 0.5 * (m00 + m11 + m22 - 1.0)
     s = 0.5 * math.sqrt(vx * vx + vy * vy + vz * vz)
     if c > 0.0 or s > 0.3:                                 # theta <= ~pi - 0.3: the antisymmetric part is exact
         theta = math.atan2(s, c)
         f = 0.5 if s < 1e-9 else 0.5 * theta / s
-        return np.array([f * vx, f * vy, f * vz])
+        return f * vx, f * vy, f * vz
     # near pi: axis from the diagonal of (R + R^T)/2 = I + (1 - cos) (a a^T - I)
     theta = math.atan2(s, c)
     one_c = 1.0 - c
@@ -182,7 +184,8 @@ def _log3(m00: float, m01: float, m02: float, m10: float, m11: float, m12: float
     a /= np.linalg.norm(a)
     if a @ np.array([vx, vy, vz]) < 0.0:                   # pick the sign that matches sin(theta) * axis
         a = -a
-    return a * theta
+    x, y, z = (a * theta).tolist()
+    return x, y, z
 
 
 def rotation_error(R_target: npt.ArrayLike, R: npt.ArrayLike) -> np.ndarray:

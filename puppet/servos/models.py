@@ -25,6 +25,7 @@ class ServoModel:
         fast_sync_read, bus_watchdog: whether the model has these features.
         table: name of its control table in ``tables.yaml`` (see ``control_table``).
         sync_read, bulk_read: whether the model answers Sync Read / Bulk Read.
+        position_mode: Operating Mode value of position control (``None``: the model has no such register).
     """
 
     name: str
@@ -40,6 +41,7 @@ class ServoModel:
     table: str = ""
     sync_read: bool = False
     bulk_read: bool = False
+    position_mode: int | None = None
 
     @property
     def ticks_per_rad(self) -> float:

@@ -2,6 +2,7 @@
 # position: the goal range in position mode [ticks]; span_deg: the angle those ticks cover.
 # velocity_unit / acceleration_unit: SI value of one register unit (rad/s, rad/s^2).
 # table: the control table in tables.yaml; sync_read / bulk_read: whether the model has these instructions.
+# position_mode: the Operating Mode value of (single-turn) position control, null: no such register.
 XL330-M288:
   family: dynamixel
   protocol: 2
@@ -15,6 +16,7 @@ XL330-M288:
   table: dxl_x
   sync_read: true
   bulk_read: true
+  position_mode: 3
 XL430-W250:
   family: dynamixel
   protocol: 2
@@ -28,6 +30,7 @@ XL430-W250:
   table: dxl_x
   sync_read: true
   bulk_read: true
+  position_mode: 3
 XM430-W350:
   family: dynamixel
   protocol: 2
@@ -41,6 +44,7 @@ XM430-W350:
   table: dxl_x
   sync_read: true
   bulk_read: true
+  position_mode: 3
 MX-28:
   family: dynamixel
   protocol: 2
@@ -54,6 +58,7 @@ MX-28:
   table: mx28_2
   sync_read: true
   bulk_read: true
+  position_mode: 3
 AX-12A:
   family: dynamixel
   protocol: 1
@@ -67,6 +72,7 @@ AX-12A:
   table: ax
   sync_read: false
   bulk_read: false
+  position_mode: null
 STS3215:
   family: feetech
   protocol: sts                  # little-endian, sign-magnitude
@@ -80,6 +86,7 @@ STS3215:
   table: sts
   sync_read: true
   bulk_read: false
+  position_mode: 0
 SCS0009:
   family: feetech
   protocol: scs                  # big-endian
@@ -93,3 +100,4 @@ SCS0009:
   table: scs
   sync_read: false
   bulk_read: false
+  position_mode: null

@@ -40,3 +40,15 @@ def arm3():
 def mixed2():
     from puppet.rig.loader import load_rig
     return load_rig(RIGS / "mixed2.yaml")
+
+
+@pytest.fixture(autouse=True)
+def no_leaked_buses():
+    """Fail a test that leaves a bus it opened still open (every path must close its ports)."""
+    from puppet.bus.base import OPEN_BUSES
+    before = set(OPEN_BUSES)
+    yield
+    leaked = [b for b in OPEN_BUSES if b not in before and not b.closed]
+    for b in leaked:
+        b.close()
+    assert not leaked, f"buses left open: {[(b.name, b.port) for b in leaked]}"

@@ -184,3 +184,24 @@ def test_calibrate_refuses_a_travel_across_the_seam_without_the_offset(make_sim,
     cal = yaml.safe_load((tmp_path / "arm3.calibration.yaml").read_text())["calibration"]
     assert set(cal) == {"elbow", "wrist"}            # the others are written
     assert sim.servo(1).read("homing_offset") == 0
+
+
+def test_calibrate_seam_on_feetech_sts_uses_the_position_offset(make_sim, tmp_path, capsys):
+    sim = make_sim([("STS3215", 1), ("STS3215", 2)])
+    sim.servo(1).move_to(4000)         # pitch's zero pose near the seam (travel -80..80 deg needs +-910 ticks)
+    sim.servo(2).move_to(2048)
+    doc = yaml.safe_load((RIGS / "mixed2.yaml").read_text())
+    doc["buses"] = {"sts": {"driver": "feetech", "protocol": "sts", "baud": 1000000, "port": sim.url}}
+    doc["joints"] = {k: v for k, v in doc["joints"].items() if k in ("base", "yaw", "pitch", "roll")}
+    del doc["joints"]["yaw"]["servo"]
+    doc["poses"] = {"rest": {"pitch": 0}}
+    path = tmp_path / "sts.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["calibrate", str(path), "--port", sim.url, "--yes"]) == 0
+    cal = yaml.safe_load((tmp_path / "sts.calibration.yaml").read_text())["calibration"]
+    # the offset moved the present-position scale; the new zero is where the servo now reports the pose
+    assert cal["pitch"]["zero"] == sim.servo(1).position
+    assert cal["roll"] == {"zero": 2048, "direction": 1}
+    import puppet
+    rig = puppet.load_rig(path)
+    assert rig.servos["pitch"].mapping.seam_problem(-1.39, 1.39) is None

@@ -309,3 +309,33 @@ def test_recover_a_feetech_servo(fs, mixed2):
         assert live.hardware_errors() == {"pitch": "overload"}
         live.recover("pitch")
         assert live.hardware_errors() == {} and sim.servo(1).torque_enabled
+
+
+def test_startup_puts_a_servo_back_in_position_mode_or_refuses(fs, make_sim, arm3):
+    sim = make_sim([("XL430-W250", 1), ("XM430-W350", 2), ("XL330-M288", 3)])
+    sim.servo(1).write("operating_mode", 1)          # velocity mode, torque off: fixed
+    with puppet.connect(arm3, sim.url) as live:
+        assert sim.servo(1).read("operating_mode") == 3
+        assert any("Operating Mode 1 -> 3" in d for d in live.diagnostics)
+        live.close(run_exit=False)
+    sim.servo(2).write("torque_enable", 0)
+    sim.servo(2).write("operating_mode", 4)
+    sim.servo(2).write("torque_enable", 1)          # extended position mode with torque on: refused
+    with pytest.raises(puppet.PuppetError, match="Operating Mode is 4"):
+        with puppet.connect(arm3, sim.url):
+            pass
+
+
+def test_a_dead_servo_does_not_stall_every_frame(fs, arm3):
+    with puppet.connect(arm3, virtual_time=True) as live:
+        sim = live.simulator["main"]
+        sim.inject("silent", id=3)
+        w = time.monotonic()
+        stats = live.stream(lambda t: None if t >= 2.0 else {"shoulder": 0.1}, rate=50)
+        wall = time.monotonic() - w
+        # 100 frames; the silent servo is probed twice (t = 0 and 1 s), each probe costing ~2 timeouts (20 ms)
+        assert stats.frames == 100 and stats.servo_errors["wrist"] == 100
+        assert wall < 1.5, wall          # one timeout per frame would be > 2 s
+        sim.clear_faults()
+        live.sleep_until(live.now() + 1.1)
+        assert "wrist" in live.read_positions()       # back after the next probe

@@ -121,3 +121,33 @@ def test_ramp_duration_respects_velocity_and_acceleration():
     assert ramp_duration({"a": 0.0}, {"a": 0.5}, lim) == pytest.approx(max(0.75, math.sqrt(3 / 4)))
     assert ramp_duration({"a": 0.0}, {"a": 0.0}, lim, minimum=0.7) == 0.7
     assert smoothstep(0.5) == 0.5 and smoothstep(2) == 1.0
+
+
+def test_a_feasible_moving_target_passes_through_without_lag():
+    """A 40-degree, 0.4 Hz swing from rest stays inside 3 rad/s and 10 rad/s^2: the goals must equal it."""
+    import math
+
+    lim = {"a": make_limit("a", JointMapping(XL, 2048), -1.5, 1.5, 3.0, 10.0)}
+    s = SafetyLayer(lim, startup_duration=0.0)
+    s.start({"a": 0.0})
+    lag = []
+    for k in range(1, 300):
+        t = k * 0.02
+        target = math.radians(40) * (1.0 - math.cos(2 * math.pi * 0.4 * t))
+        lag.append(abs(s.step({"a": target}, t).goals["a"] - target))
+    assert max(lag[5:]) < 1e-9                         # locked on within a few frames
+    assert max(lag) < math.radians(0.5)                # and never far off while locking on
+
+
+def test_a_goal_never_runs_into_a_limit_faster_than_it_can_stop():
+    lim = {"a": make_limit("a", JointMapping(XL, 2048), -1.0, 1.0, 2.0, 8.0)}
+    s = SafetyLayer(lim, startup_duration=0.0)
+    s.start({"a": 0.0})
+    dt, g = 0.01, [0.0]
+    for k in range(1, 200):  # a target that runs at full speed past the upper limit
+        g.append(s.step({"a": min(2.0 * k * dt, 5.0)}, k * dt).goals["a"])
+    v = [(b - a) / dt for a, b in zip(g, g[1:])]
+    acc = [(b - a) / dt for a, b in zip(v, v[1:])]
+    assert max(g) <= lim["a"].upper + 1e-12
+    assert max(map(abs, acc)) <= 8.0 * 1.0001
+    assert g[-1] == pytest.approx(lim["a"].upper)

@@ -97,3 +97,16 @@ def test_fk_results_are_independent_arrays() -> None:
     a = sk.fk([0.1, 0.2, 0.3])
     a["tip"][0, 3] = 99.0
     assert sk.fk([0.1, 0.2, 0.3])["tip"][0, 3] != 99.0
+
+
+def test_pickle_and_deepcopy_after_use() -> None:
+    import copy
+    import pickle
+    sk = panda_arm()
+    q = np.linspace(-0.5, 0.5, 7)
+    before = sk.fk(q)                      # builds and caches chains with per-thread buffers
+    for clone in (pickle.loads(pickle.dumps(sk)), copy.deepcopy(sk)):
+        after = clone.fk(q)
+        for name, T in before.items():
+            np.testing.assert_array_equal(after[name], T)
+        assert not clone.lower.flags.writeable
