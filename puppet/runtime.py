@@ -638,15 +638,20 @@ class LiveRig:
         self.close(exc)
 
 
+#: ``connect(rig, port=RIG_PORTS)`` (CLI ``--port rig``) uses the ports written in the rig file
+RIG_PORTS = "rig"
+
+
 def connect(rig: "Rig", port: str | Mapping[str, str] | None = None, *, timing: str = "instant",
             virtual_time: bool = False, log: str | None = None, start: bool = False) -> LiveRig:
     """Connect to a rig's buses and return a ``LiveRig`` (a context manager).
 
     Args:
         rig: a loaded ``Rig``.
-        port: ``None`` -> each bus's ``port`` from the rig file, and the in-process simulator (with the rig's
-            servos) for every bus that has none — the embedded default; a device path or pyserial URL (one-bus
-            rig); or a mapping bus name -> port (buses not in it: as for ``None``).
+        port: ``None`` -> the in-process simulator with the rig's servos on every bus (the embedded default:
+            nothing touches hardware unless asked); ``"rig"`` -> each bus's ``port`` from the rig file (the
+            simulator for a bus that has none); a device path or pyserial URL (one-bus rig); or a mapping bus
+            name -> port (buses not in it: the simulator).
         timing: simulator timing, ``instant`` or ``realistic`` (simulator only).
         virtual_time: simulator only: the simulators run on a virtual clock the runtime advances
             (``sleep_until`` returns at once), so scripts run faster than real time. Needs ``instant`` timing.
@@ -659,14 +664,16 @@ def connect(rig: "Rig", port: str | Mapping[str, str] | None = None, *, timing: 
         for b in port:
             if b not in rig.buses:
                 raise UnknownNameError("bus", b, rig.buses)
-        ports = {b: port.get(b, rig.buses[b].port) for b in rig.buses}
+        ports = {b: port.get(b) for b in rig.buses}
+    elif port == RIG_PORTS:
+        ports = {b: spec.port for b, spec in rig.buses.items()}
     elif port is not None:
         if len(rig.buses) != 1:
             raise ConfigError(str(rig.path), "buses", f"the rig has {len(rig.buses)} buses: give a mapping "
                               "bus name -> port", list(rig.buses))
         ports = {next(iter(rig.buses)): str(port)}
     else:
-        ports = {b: spec.port for b, spec in rig.buses.items()}
+        ports = {b: None for b in rig.buses}
     sim_names = [b for b, p in ports.items() if p is None]
     if virtual_time and (len(sim_names) != len(ports)):
         raise ConfigError("<connect>", "virtual_time", "virtual time needs every bus on the simulator")

@@ -7,6 +7,7 @@ import time
 from typing import Any
 
 from puppet.errors import BusError, ConfigError
+from puppet.cli.common import PORT_HELP, port_arg
 
 #: scan protocol names -> (driver, protocol)
 SCAN_PROTOCOLS = {"dxl2": ("dynamixel", 2), "dxl1": ("dynamixel", 1), "sts": ("feetech", "sts"),
@@ -29,15 +30,6 @@ def _ids(text: str) -> list[int]:
     if any(not 0 <= i <= 253 for i in out):
         raise argparse.ArgumentTypeError(f"IDs must be in 0..253, got {text!r}")
     return out
-
-
-def _port_arg(text: str | None) -> Any:
-    """``--port`` value: a device/URL, or ``bus=port,bus=port`` for several buses."""
-    if text is None:
-        return None
-    if "=" in text and "://" not in text.split("=", 1)[0]:
-        return dict(item.split("=", 1) for item in text.split(","))
-    return text
 
 
 def _load(path: str):
@@ -110,7 +102,7 @@ def _other_byte_order(r: Any) -> Any:
 def cmd_torque(args: argparse.Namespace) -> int:
     from puppet.runtime import connect
     rig = _load(args.rig)
-    live = connect(rig, _port_arg(args.port))
+    live = connect(rig, port_arg(args.port))
     try:
         _print_diagnostics(live)
         if args.state == "on":
@@ -130,7 +122,7 @@ def cmd_pose(args: argparse.Namespace) -> int:
     if args.name not in rig.poses:
         from puppet.errors import UnknownNameError
         raise UnknownNameError("pose", args.name, rig.poses)
-    with connect(rig, _port_arg(args.port), timing=args.timing) as live:
+    with connect(rig, port_arg(args.port), timing=args.timing) as live:
         _print_diagnostics(live)
         stats = live.move_to(live.pose(args.name), args.duration)
         print(f"pose {args.name}: {stats.frames} frames in {stats.duration:.2f} s "
@@ -160,7 +152,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.direction is None:
         args.direction = "keep" if args.yes else "detect"
     dofs = args.dof or None
-    live = connect(rig, _port_arg(args.port))
+    live = connect(rig, port_arg(args.port))
     try:
         _print_diagnostics(live)
         live.torque(False)
@@ -211,7 +203,7 @@ def _fmt(v: Any, spec: str) -> str:
 def cmd_monitor(args: argparse.Namespace) -> int:
     from puppet.runtime import connect
     rig = _load(args.rig)
-    live = connect(rig, _port_arg(args.port))
+    live = connect(rig, port_arg(args.port))
     interactive = sys.stdout.isatty() and not args.count
     n = 0
     try:
@@ -270,13 +262,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("torque", help="switch torque on (holding the present position) or off")
     p.add_argument("rig")
     p.add_argument("state", choices=["on", "off"])
-    p.add_argument("--port", help="device/URL, or bus=port,... (default: the rig's ports, else the simulator)")
+    p.add_argument("--port", help=PORT_HELP)
     p.set_defaults(func=cmd_torque)
 
     p = subparsers.add_parser("pose", help="ramp smoothly to a named pose (no --port: the simulator)")
     p.add_argument("rig")
     p.add_argument("name")
-    p.add_argument("--port", help="device/URL, or bus=port,... (default: the rig's ports, else the simulator)")
+    p.add_argument("--port", help=PORT_HELP)
     p.add_argument("--duration", type=float, default=2.0, help="ramp time [s] (lengthened to respect limits)")
     p.add_argument("--hold", type=float, default=0.0, help="hold the pose this long [s] before the exit "
                    "sequence (-1: until Ctrl-C)")
@@ -296,7 +288,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("monitor", help="live table of positions, loads, temperatures and errors")
     p.add_argument("rig")
-    p.add_argument("--port", help="device/URL, or bus=port,... (default: the rig's ports, else the simulator)")
+    p.add_argument("--port", help=PORT_HELP)
     p.add_argument("--rate", type=float, default=5.0, help="refresh rate [Hz]")
     p.add_argument("--count", type=int, default=0, help="print this many tables, then exit (0: until Ctrl-C)")
     p.set_defaults(func=cmd_monitor)

@@ -10,25 +10,16 @@ from pathlib import Path
 from typing import Any
 
 from puppet.errors import ConfigError, PuppetError
+from puppet.cli.common import PORT_HELP, port_arg
 
 #: scripts shorter than this [s] get no progress bar
 PROGRESS_MIN_DURATION = 3.0
 
 
-def _port_arg(text: str | None) -> Any:
-    """``--port`` value: a device/URL, or ``bus=port,bus=port`` for several buses."""
-    if text is None:
-        return None
-    if "=" in text and "://" not in text.split("=", 1)[0]:
-        return dict(item.split("=", 1) for item in text.split(","))
-    return text
-
-
 def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("script", help="motion script (.yaml)")
     p.add_argument("--rig", help="rig file (default: the rig the script names)")
-    p.add_argument("--port", help="device or URL (bus=port,... for several buses); default: the in-process "
-                   "simulator")
+    p.add_argument("--port", help=PORT_HELP)
     p.add_argument("--fast", action="store_true", help="simulator only: virtual time, as fast as possible")
     p.add_argument("--timing", choices=("instant", "realistic"), default="instant",
                    help="simulator bus timing (default instant; --fast needs instant)")
@@ -103,7 +94,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError("--rate", "", f"must be in 1..1000 Hz, got {args.rate:g}")
         timeline.rate = float(args.rate)
     plot_path = _want_plot(args)
-    port = _port_arg(args.port)
+    port = port_arg(args.port)
     if args.fast and port is not None:
         raise ConfigError("--fast", "", "virtual time (--fast) runs on the simulator only: drop --port")
     if args.fast and args.timing != "instant":
@@ -218,7 +209,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     if not args.rate > 0 or not args.duration >= 0:
         raise ConfigError("--rate/--duration", "", "rate must be > 0 and duration >= 0")
-    port = _port_arg(args.port)
+    port = port_arg(args.port)
     live = connect(rig, port)
     try:
         for d in live.diagnostics:

@@ -278,7 +278,7 @@ class _Solver:
         """Weighted residual e (m,), position errors (t,) [m], orientation errors (t_pose,) [rad]."""
         pb = self.pb
         dP = pb.positions - W.reshape(-1)[self.g_pos]
-        perr = np.sqrt((dP * dP).sum(axis=1))
+        perr = np.sqrt(np.add.reduce(dP * dP, axis=1))
         ep = dP.ravel() if self.unit_wp else (dP * self.wp_col).ravel()
         if not self.n_pose:
             return ep, perr, _NO_ERR
@@ -299,9 +299,9 @@ class _Solver:
 
     def ratio(self, perr: np.ndarray, oerr: np.ndarray) -> float:
         """Largest error relative to its tolerance (<= 1: converged)."""
-        r = float(perr.max()) / self.ptol
+        r = max(perr.tolist()) / self.ptol              # (tolist + max: cheaper than ndarray.max here)
         if self.n_pose:
-            r = max(r, float(oerr.max()) / self.otol)
+            r = max(r, max(oerr.tolist()) / self.otol)
         return r
 
     def jacobian(self, W: np.ndarray) -> np.ndarray:
@@ -337,10 +337,11 @@ class _Solver:
         lo, hi, pinned, wrap, any_wrap = self.lo, self.hi, self.pinned, self.wrap, self.any_wrap
         redundant = len(qk) > self.m // 2
         minimum, maximum, absolute = np.minimum, np.maximum, np.abs
+        nonzero = np.count_nonzero          # (faster than ndarray.any on these tiny arrays)
         two_pi = 2.0 * math.pi
         # which DoFs sit on a limit (None: none); known exactly from the clipping of each step
         at_lo, at_hi = qk <= lo, qk >= hi
-        at_limit = (at_lo, at_hi) if (at_lo.any() or at_hi.any()) else None
+        at_limit = (at_lo, at_hi) if (nonzero(at_lo) or nonzero(at_hi)) else None
         it = 0
         stall = 0
         while True:
@@ -357,9 +358,9 @@ class _Solver:
                 blocked = pinned | (at_lo & (g < 0)) | (at_hi & (g > 0))
                 if any_wrap:
                     blocked &= ~wrap
-                if blocked.any():
+                if nonzero(blocked):
                     free = ~blocked
-                    if not free.any():
+                    if not nonzero(free):
                         return _Attempt(qk, W, cost, perr, oerr, it, False)
                     J = J[:, free]
             U, s, Vt = _svd(J)
@@ -389,7 +390,7 @@ class _Solver:
                     dq = (t - (a / d) * s2Vtz) @ Vt + a * zf
                 else:
                     dq = (s / d * Ute) @ Vt
-                mx = float(absolute(dq).max())
+                mx = max(absolute(dq).tolist())
                 if mx > max_step:
                     dq *= max_step / mx
                 if free is None:
@@ -398,12 +399,12 @@ class _Solver:
                     qn = qk.copy()
                     qn[free] += dq
                 below, above = qn <= lo, qn >= hi
-                if below.any() or above.any():
+                if nonzero(below) or nonzero(above):
                     if any_wrap:                      # full-turn rotations wrap around instead
                         qn = qn - two_pi * (wrap & (qn > hi)) + two_pi * (wrap & (qn < lo))
                         below, above = qn <= lo, qn >= hi
                     qc = minimum(maximum(qn, lo), hi)
-                    limits_now = (below, above) if (below.any() or above.any()) else None
+                    limits_now = (below, above) if (nonzero(below) or nonzero(above)) else None
                 else:
                     qc, limits_now = qn, None
                 Wn = forward(qc)
@@ -547,7 +548,7 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
             j += 1
         residuals[name] = TargetResidual("pose" if pb.pose[t] else "position", float(perr[t]), o,
                                          W[ch.frame_index[t], :3, 3].copy())
-    return IKResult(q=q, converged=best.converged, position_error=float(perr.max()),
-                    orientation_error=float(oerr.max()) if solver.n_pose else 0.0,
+    return IKResult(q=q, converged=best.converged, position_error=max(perr.tolist()),
+                    orientation_error=max(oerr.tolist()) if solver.n_pose else 0.0,
                     iterations=int(iterations), restarts=int(used), residuals=residuals,
                     dof_names=skeleton.dof_tuple)

@@ -325,7 +325,7 @@ def _servos(f: Fields, joints: list[Joint], dof_docs: dict, buses: dict[str, Bus
     used: dict[tuple[str, int], str] = {}
     bus_protocols: dict[str, set] = {b: set() for b in buses}
     for dof_name, extra in dof_docs.items():
-        d, dkey = extra["spec"], extra["key"]
+        d = extra["spec"]
         if "servo" not in d:
             continue
         key = extra["servo_key"]

@@ -1,6 +1,5 @@
 """CLI: scan (a mixed bus, across bauds and protocols), torque, pose, calibrate, monitor, sim."""
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -61,10 +60,10 @@ def test_torque_on_holds_present_position_then_off(make_sim, tmp_path, capsys):
     for i, t in ((1, 2300), (2, 2500), (3, 1600)):
         sim.servo(i).move_to(t)
     rig = _rig_with_port(tmp_path, sim)
-    assert main(["torque", str(rig), "on"]) == 0
+    assert main(["torque", str(rig), "on", "--port", "rig"]) == 0
     for i, t in ((1, 2300), (2, 2500), (3, 1600)):
         assert sim.servo(i).torque_enabled and sim.servo(i).read("goal_position") == t
-    assert main(["torque", str(rig), "off"]) == 0
+    assert main(["torque", str(rig), "off", "--port", "rig"]) == 0
     assert not any(sim.servo(i).torque_enabled for i in (1, 2, 3))
 
 
@@ -127,7 +126,7 @@ def test_calibrate_direction_detection_with_scripted_moves(make_sim, tmp_path):
             sim.servo(3).push(+5)          # too small: direction kept, noted
             sim.step(0.1)
 
-    with puppet.connect(rig) as live:
+    with puppet.connect(rig, port="rig") as live:
         live.torque(False)
         res = calibrate(rig, lambda: {d: live.buses["main"].read(s.id, "present_position")
                                       for d, s in rig.servos.items()}, step)
@@ -143,7 +142,7 @@ def test_monitor_prints_a_table(make_sim, tmp_path, capsys):
     sim.inject("overheat", id=2)
     sim.servo(2).write("torque_enable", 1)
     sim.step(0.5)
-    assert main(["monitor", str(rig), "--count", "1"]) == 0
+    assert main(["monitor", str(rig), "--count", "1", "--port", "rig"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0].split()[:3] == ["dof", "bus", "id"]
     elbow = next(l for l in out if l.startswith("elbow"))
