@@ -62,6 +62,8 @@ class StreamStats:
         max_lag: largest |target - goal| seen [rad or m] (how far the slew limit held a DoF back).
         positions: the last positions read back, DoF -> [rad or m].
         recovered: DoF -> times its servo was rebooted and restored (``stream(recover=True)``).
+        torque_lost: DoF -> times its servo was found with torque off mid-stream (a brown-out or a reboot
+            behind the host's back); checked every ``TORQUE_CHECK_PERIOD`` seconds.
     """
 
     frames: int = 0
@@ -77,6 +79,11 @@ class StreamStats:
     max_lag: float = 0.0
     positions: dict[str, float] = field(default_factory=dict)
     recovered: dict[str, int] = field(default_factory=dict)
+    torque_lost: dict[str, int] = field(default_factory=dict)
+
+
+#: how often a stream checks that every servo still has torque [s]
+TORQUE_CHECK_PERIOD = 1.0
 
 
 class LiveRig:
@@ -375,6 +382,7 @@ class LiveRig:
         rate = min(float(rate), stats.rate_limit)
         period = 1.0 / rate
         t_start = sched0 = self.now()
+        next_torque_check = t_start + TORQUE_CHECK_PERIOD
         k = 0
         while True:
             due = sched0 + k * period
@@ -414,6 +422,9 @@ class LiveRig:
                     if d not in stats.recovered:      # once per DoF: a lasting condition is only reported
                         self.recover(d)
                         stats.recovered[d] = 1
+            if self.now() >= next_torque_check:
+                next_torque_check = self.now() + TORQUE_CHECK_PERIOD
+                self._check_torque(stats, recover)
             k += 1
             if self.now() > sched0 + k * period:
                 # finished after the next frame was due: count it and start the next frame at once
@@ -423,6 +434,29 @@ class LiveRig:
         stats.duration = self.now() - t_start
         stats.rate = stats.frames / stats.duration if stats.duration > 0 else 0.0
         return stats
+
+    def _check_torque(self, stats: StreamStats, recover: bool) -> None:
+        """Find servos that lost torque behind our back (brown-out, reboot); with ``recover``, hold them where
+        they are, torque them on again and ramp every DoF in afresh from the present positions."""
+        lost_buses = []
+        for name, bus in self.buses.items():
+            ids = self._ids(name)
+            if not ids:
+                continue
+            try:
+                torque = bus.sync_read("torque_enable", list(ids))
+            except PuppetError:
+                continue
+            lost = [ids[sid] for sid, v in torque.values.items() if v == 0]
+            for d in lost:
+                stats.torque_lost[d] = stats.torque_lost.get(d, 0) + 1
+            if lost:
+                lost_buses.append(name)
+        if recover and lost_buses:
+            present = {**self.safety.last_goals(), **self.read_positions(strict=False)}
+            hold = self.safety.start(present)
+            for name in lost_buses:
+                self._arm(name, self.buses[name], hold)
 
     def _frame_bus(self, name: str, bus: Bus, ticks: Mapping[str, int], read_back: bool):
         ids = self._ids(name)

@@ -198,6 +198,13 @@ def print_summary(stats: Any, rig: Any) -> None:
         print(f"  peak speeds asked: {', '.join(parts)}")
     if s.too_fast_for_servo:
         print(f"  WARNING: faster than the servo can go: {', '.join(s.too_fast_for_servo)}")
+    if s.servo_errors:
+        print(f"  WARNING: positions not read (frames): "
+              f"{', '.join(f'{d} {n}' for d, n in sorted(s.servo_errors.items()))}")
+    for d, text in sorted(s.alarms.items()):
+        print(f"  WARNING: {d}: hardware alarm: {text}")
+    if s.torque_lost:
+        print(f"  WARNING: torque found off mid-run (brown-out or reboot?): {', '.join(sorted(s.torque_lost))}")
 
 
 # ---------------------------------------------------------------------------------------------- record

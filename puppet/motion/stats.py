@@ -57,6 +57,9 @@ class RunStats:
     slew_limited: dict[str, int] = field(default_factory=dict)
     bus_load: float = 0.0
     bauds: dict[str, int] = field(default_factory=dict)
+    servo_errors: dict[str, int] = field(default_factory=dict)
+    alarms: dict[str, str] = field(default_factory=dict)
+    torque_lost: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict (inf/NaN become None)."""
@@ -120,6 +123,9 @@ def summarize(log: RunLog, timeline: Timeline, rig: Rig) -> RunStats:
         wall_time_s=float(log.wall_time),
         realtime_factor=float(t[-1] / log.wall_time) if n and log.wall_time > 0 else 0.0,
         deadline_misses=misses, interrupted=log.interrupted,
+        servo_errors=dict(getattr(stream, "servo_errors", {}) or {}),
+        alarms=dict(getattr(stream, "alarms", {}) or {}),
+        torque_lost=dict(getattr(stream, "torque_lost", {}) or {}),
         ik_frames=len(ik), ik_failures=sum(1 for c in ik if not c),
         max_ik_error_m=max(ik_err) if ik_err else 0.0,
         max_tracking_error_rad=float(track.max()) if len(track) else 0.0,

@@ -143,13 +143,12 @@ def test_voltage_out_of_range_is_reported(make_sim):
         sim.clear_faults()
 
 
-@pytest.mark.xfail(reason="firmware_sim (06:45) does not latch an input-voltage error into Hardware Error "
-                          "Status although the Shutdown mask has the bit", strict=False)
 def test_voltage_error_latches_in_hardware_error_status(make_sim):
+    """3.0 V is below the XL330's default Min Voltage Limit (3.5 V); its Shutdown mask has the voltage bit."""
     sim = make_sim([("XL330-M288", i) for i in IDS])
     with _bus(sim, "XL330-M288", "dynamixel", 2) as bus:
         bus.torque(True)
-        sim.inject("voltage", id=1, volts=4.0)
+        sim.inject("voltage", id=1, volts=3.0)
         sim.step(0.5)
         bus.sync_read("present_position")
         assert bus.read(1, "hardware_error_status") & 0x01

@@ -339,3 +339,33 @@ def test_a_dead_servo_does_not_stall_every_frame(fs, arm3):
         sim.clear_faults()
         live.sleep_until(live.now() + 1.1)
         assert "wrist" in live.read_positions()       # back after the next probe
+
+
+@pytest.mark.parametrize("recover", [False, True])
+def test_a_brownout_mid_stream_is_detected_and_optionally_recovered(fs, arm3, recover):
+    """Every servo reboots (torque off) 0.5 s into a 3 s stream: the stream reports the torque loss; with
+    ``recover`` it torques the servos on again, ramps in from where they are and ends on the target."""
+    with puppet.connect(arm3, virtual_time=True) as live:
+        sim = live.simulator["main"]
+        target = {"shoulder": 0.3, "elbow": -0.2, "wrist": 0.1}
+        fired = []
+
+        def source(t):
+            if t >= 0.5 and not fired:
+                sim.inject("brownout")
+                fired.append(t)
+            return None if t >= 3.0 else target
+
+        stats = live.stream(source, rate=50, recover=recover)
+        assert set(stats.torque_lost) == {"shoulder", "elbow", "wrist"}
+        torque = [s.torque_enabled for s in sim.servos]
+        pos = live.read_positions()
+        live.close(run_exit=False)
+    if recover:
+        assert all(torque)
+        assert all(stats.torque_lost[d] == 1 for d in target)
+        for d, v in target.items():
+            assert pos[d] == pytest.approx(v, abs=2 * 2 * math.pi / 4096)
+    else:
+        assert not any(torque)
+        assert all(stats.torque_lost[d] >= 2 for d in target)   # reported at every check, not fixed

@@ -19,6 +19,19 @@ class VirtualClock:
         self.t += dt
 
 
+@pytest.fixture(autouse=True)
+def patient_sdk_clients(monkeypatch):
+    """The SDKs' fixed 34 ms reply budget (2 x LATENCY_TIMER 16 ms + 2) is tight on a loaded 2-core test
+    machine, where a pty served in this same process competes for the GIL with the SDK's busy poll. The
+    firmware is what is under test, not the client's patience: give the clients 2 x 50 + 2 ms. Faults that
+    must time out delay replies by 200 ms or more."""
+    import dynamixel_sdk.port_handler as dxl_port
+    import scservo_sdk.port_handler as scs_port
+
+    monkeypatch.setattr(dxl_port, "LATENCY_TIMER", 50)
+    monkeypatch.setattr(scs_port, "LATENCY_TIMER", 50)
+
+
 @pytest.fixture
 def vclock() -> VirtualClock:
     return VirtualClock()
