@@ -414,10 +414,9 @@ class _Solver:
                     qk, W, e, perr, oerr, cost = qc, Wn, en, pn, on, cn
                     at_limit = limits_now
                     new_ratio = self.ratio(perr, oerr)
-                    prev_ratio = ratio
                     stall = stall + 1 if new_ratio > _STALL_RATIO * ratio else 0
                     ratio = new_ratio
-                    lam = max(lam * (_LAMBDA_FAST if new_ratio < _FAST_GAIN * prev_ratio else _LAMBDA_DOWN), _LAMBDA_MIN)
+                    lam = max(lam * _LAMBDA_DOWN, _LAMBDA_MIN)
                     break
                 if use_null:
                     use_null = False
@@ -437,7 +436,6 @@ class _Solver:
 
 
 _NO_ERR = np.zeros(1)
-_LAMBDA_FAST, _FAST_GAIN = 0.5, 0.5
 _NULL_FAR = 10.0     # the null-space term acts while the worst error exceeds this many tolerances
 _NULL_CAP2 = 0.25   # the null-space step is at most half as long as the task step
 

@@ -7,21 +7,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from importlib import resources
 from typing import Any
 
 import numpy as np
-import yaml
 
 from puppet.motion.runner import RunLog
 from puppet.motion.timeline import Timeline
 from puppet.rig.model import Rig
 
-#: servo model -> no-load speed [rad/s] (``servo_speeds.yaml``, datasheet rev/min)
-SERVO_MAX_SPEED: dict[str, float] = {
-    name: rpm * 2 * math.pi / 60 for name, rpm in
-    yaml.safe_load(resources.files("puppet.motion").joinpath("servo_speeds.yaml").read_text()).items()
-}
 
 
 @dataclass
@@ -105,7 +98,7 @@ def summarize(log: RunLog, timeline: Timeline, rig: Rig) -> RunStats:
     wanted = _peak_speed(cmd, t)
     ik = [c for c in log.ik_converged if c is not None]
     ik_err = [e for e in log.ik_error if not math.isnan(e)]
-    max_speed = {d: SERVO_MAX_SPEED.get(rig.servos[d].model.name, math.inf) / abs(rig.servos[d].mapping.ratio)
+    max_speed = {d: rig.servos[d].model.max_speed / abs(rig.servos[d].mapping.ratio)
                  for d in log.dofs}
     clamped: dict[str, int] = {}
     slew: dict[str, int] = {}

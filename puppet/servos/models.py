@@ -26,6 +26,7 @@ class ServoModel:
         table: name of its control table in ``tables.yaml`` (see ``control_table``).
         sync_read, bulk_read: whether the model answers Sync Read / Bulk Read.
         position_mode: Operating Mode value of position control (``None``: the model has no such register).
+        no_load_rpm: datasheet no-load output speed [rev/min]; ``max_speed`` gives it in [rad/s].
     """
 
     name: str
@@ -42,6 +43,12 @@ class ServoModel:
     sync_read: bool = False
     bulk_read: bool = False
     position_mode: int | None = None
+    no_load_rpm: float = math.inf
+
+    @property
+    def max_speed(self) -> float:
+        """Datasheet no-load output speed [rad/s] (``inf`` when unknown)."""
+        return self.no_load_rpm * 2.0 * math.pi / 60.0
 
     @property
     def ticks_per_rad(self) -> float:

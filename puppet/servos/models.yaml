@@ -3,6 +3,9 @@
 # velocity_unit / acceleration_unit: SI value of one register unit (rad/s, rad/s^2).
 # table: the control table in tables.yaml; sync_read / bulk_read: whether the model has these instructions.
 # position_mode: the Operating Mode value of (single-turn) position control, null: no such register.
+# no_load_rpm: datasheet no-load output speed at nominal voltage [rev/min] (a loaded servo is slower):
+#   ROBOTIS e-manual spec tables (XL330-M288 103 rpm @5 V, XL430-W250 57 @11.1 V, XM430-W350 46 @12 V,
+#   MX-28 55 @12 V, AX-12A 59 @12 V); Feetech STS3215 0.222 s/60 deg @7.4 V (45 rpm), SCS0009 0.1 s/60 deg @6 V.
 XL330-M288:
   family: dynamixel
   protocol: 2
@@ -17,6 +20,7 @@ XL330-M288:
   sync_read: true
   bulk_read: true
   position_mode: 3
+  no_load_rpm: 103
 XL430-W250:
   family: dynamixel
   protocol: 2
@@ -31,6 +35,7 @@ XL430-W250:
   sync_read: true
   bulk_read: true
   position_mode: 3
+  no_load_rpm: 57
 XM430-W350:
   family: dynamixel
   protocol: 2
@@ -45,6 +50,7 @@ XM430-W350:
   sync_read: true
   bulk_read: true
   position_mode: 3
+  no_load_rpm: 46
 MX-28:
   family: dynamixel
   protocol: 2
@@ -59,6 +65,7 @@ MX-28:
   sync_read: true
   bulk_read: true
   position_mode: 3
+  no_load_rpm: 55
 AX-12A:
   family: dynamixel
   protocol: 1
@@ -73,6 +80,7 @@ AX-12A:
   sync_read: false
   bulk_read: false
   position_mode: null
+  no_load_rpm: 59
 STS3215:
   family: feetech
   protocol: sts                  # little-endian, sign-magnitude
@@ -87,6 +95,7 @@ STS3215:
   sync_read: true
   bulk_read: false
   position_mode: 0
+  no_load_rpm: 45
 SCS0009:
   family: feetech
   protocol: scs                  # big-endian
@@ -101,3 +110,4 @@ SCS0009:
   sync_read: false
   bulk_read: false
   position_mode: null
+  no_load_rpm: 100
