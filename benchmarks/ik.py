@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/ik.py            # 200 targets per case (about a minute or two)
+    python benchmarks/ik.py            # 200 targets per case (about 3-4 minutes)
     python benchmarks/ik.py --n 50     # quicker
 
 Cases: a Panda-like 7-DoF arm (position and pose targets), a UR5-like 6-DoF arm (pose targets), the
