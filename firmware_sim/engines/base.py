@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 from firmware_sim.codec import checksum, crc16
 
 if TYPE_CHECKING:
+    from firmware_sim.bus import SimBus
     from firmware_sim.servo import SimServo
 
 
@@ -157,3 +158,23 @@ def record(t: float, protocol: str, instruction: str, ids: list[int], address: i
     """A log record (see API.md, Log)."""
     return {"t": t, "protocol": protocol, "instruction": instruction, "ids": ids, "address": address,
             "length": length, "register": register, "values": values, "ok": ok}
+
+
+class Engine:
+    """A servo-side protocol engine: frames the host's byte stream (``framer_type``) and executes each
+    packet on the bus's servos (``process``, one per protocol family)."""
+
+    framer_type: type[Framer]
+
+    def __init__(self, bus: "SimBus", byte_timeout: float | None) -> None:
+        self.bus = bus
+        self.framer = self.framer_type(byte_timeout)
+        self._received: dict[int, tuple[int, int]] = {}
+
+    def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:
+        """Bytes from the host (byte k arrives at ``t_first + k*tb``) -> executed transactions."""
+        return [self.process(pkt, t, host_baud) for pkt, t in self.framer.feed(data, t_first, tb)]
+
+    def process(self, pkt: bytes, t: float, host_baud: int | None) -> Txn:
+        """Execute one framed instruction packet received at ``t`` [s]."""
+        raise NotImplementedError

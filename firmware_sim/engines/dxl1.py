@@ -2,14 +2,10 @@
 sync write, bulk read; error bits; Status Return Level; no status on broadcast."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
 
 from firmware_sim.codec import BROADCAST, p1_packet
-from firmware_sim.engines.base import Emission, P1Framer, Txn, p1_checksum_ok, record
+from firmware_sim.engines.base import Emission, Engine, P1Framer, Txn, p1_checksum_ok, record
 from firmware_sim.servo import ACCESS, LIMIT, RANGE
-
-if TYPE_CHECKING:
-    from firmware_sim.bus import SimBus
 
 INSTRUCTION_ERR, CHECKSUM_ERR, RANGE_ERR, ANGLE_ERR = 0x40, 0x10, 0x08, 0x02
 _ERR = {None: 0, ACCESS: RANGE_ERR, RANGE: RANGE_ERR, LIMIT: ANGLE_ERR}
@@ -18,17 +14,10 @@ NAMES = {0x01: "ping", 0x02: "read", 0x03: "write", 0x04: "reg_write", 0x05: "ac
 PROTOCOL = "dynamixel1"
 
 
-class Dxl1Engine:
+class Dxl1Engine(Engine):
     """Protocol 1.0 servo-side engine."""
 
-    def __init__(self, bus: "SimBus", byte_timeout: float | None) -> None:
-        self.bus = bus
-        self.framer = P1Framer(byte_timeout)
-        self._received: dict[int, tuple[int, int]] = {}
-
-    def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:
-        """Bytes from the host -> executed transactions."""
-        return [self.process(pkt, t, host_baud) for pkt, t in self.framer.feed(data, t_first, tb)]
+    framer_type = P1Framer
 
     def _reply(self, s, inst: int, err: int, params: bytes = b"") -> list[Emission]:
         sid, srl = self._received.get(id(s), (s.id, s._get("status_return_level")))

@@ -6,11 +6,10 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 from firmware_sim.codec import BROADCAST, p2_fast_status, p2_status, unstuff
-from firmware_sim.engines.base import Emission, P2Framer, Txn, p2_crc_ok, record
+from firmware_sim.engines.base import Emission, Engine, P2Framer, Txn, p2_crc_ok, record
 from firmware_sim.servo import ACCESS, LENGTH, LIMIT, RANGE
 
 if TYPE_CHECKING:
-    from firmware_sim.bus import SimBus
     from firmware_sim.servo_dxl2 import DxlServo
 
 RESULT_FAIL, INSTRUCTION, CRC, DATA_RANGE, DATA_LENGTH, DATA_LIMIT, ACCESS_ERR = 1, 2, 3, 4, 5, 6, 7
@@ -26,16 +25,10 @@ READ_LIKE = (0x02, 0x82, 0x8A, 0x92, 0x9A)
 PROTOCOL = "dynamixel2"
 
 
-class Dxl2Engine:
+class Dxl2Engine(Engine):
     """Parses the host byte stream and executes instructions on the bus's servos."""
 
-    def __init__(self, bus: "SimBus", byte_timeout: float | None) -> None:
-        self.bus = bus
-        self.framer = P2Framer(byte_timeout)
-
-    def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:
-        """Bytes from the host (byte k arrives at ``t_first + k*tb``) -> executed transactions."""
-        return [self.process(pkt, t, host_baud) for pkt, t in self.framer.feed(data, t_first, tb)]
+    framer_type = P2Framer
 
     # ------------------------------------------------------------------ dispatch
     def process(self, pkt: bytes, t: float, host_baud: int | None) -> Txn:

@@ -3,30 +3,19 @@ action, sync read, sync write, recovery (0x06), reset (0x0A), restart (0x08). Th
 carries alarm bits; bad checksums and unknown instructions get no answer."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
 
 from firmware_sim.codec import BROADCAST, p1_packet
-from firmware_sim.engines.base import Emission, P1Framer, Txn, p1_checksum_ok, record
-
-if TYPE_CHECKING:
-    from firmware_sim.bus import SimBus
+from firmware_sim.engines.base import Emission, Engine, P1Framer, Txn, p1_checksum_ok, record
 
 NAMES = {0x01: "ping", 0x02: "read", 0x03: "write", 0x04: "reg_write", 0x05: "action",
          0x06: "recovery", 0x08: "restart", 0x0A: "reset", 0x82: "sync_read", 0x83: "sync_write"}
 PROTOCOL = "feetech"
 
 
-class FeetechEngine:
+class FeetechEngine(Engine):
     """Feetech servo-side engine."""
 
-    def __init__(self, bus: "SimBus", byte_timeout: float | None) -> None:
-        self.bus = bus
-        self.framer = P1Framer(byte_timeout)
-        self._received: dict[int, tuple[int, int]] = {}
-
-    def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:
-        """Bytes from the host -> executed transactions."""
-        return [self.process(pkt, t, host_baud) for pkt, t in self.framer.feed(data, t_first, tb)]
+    framer_type = P1Framer
 
     def _reply(self, s, inst: int, params: bytes = b"") -> list[Emission]:
         sid, level = self._received.get(id(s), (s.id, s._get("response_status_level")))

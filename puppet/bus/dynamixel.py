@@ -11,10 +11,10 @@ from collections.abc import Mapping, Sequence
 
 import dynamixel_sdk as dxl
 
-from puppet.bus.base import Bus, RawReply
+from puppet.bus.base import RawReply
 from puppet.bus.onebyte import OneByteBus
 from puppet.bus.port import make_port_handler
-from puppet.bus.sdk import DYNAMIXEL_CODES, SdkCall
+from puppet.bus.sdk import DYNAMIXEL_CODES, SdkBus, SdkCall
 from puppet.errors import BusOperationError
 from puppet.servos.models import ServoModel
 
@@ -22,7 +22,7 @@ from puppet.servos.models import ServoModel
 P2_ID, P2_LEN_L, P2_LEN_H, P2_INST, P2_ERR, P2_PARAM = 4, 5, 6, 7, 8, 8
 
 
-class DynamixelBus(Bus):
+class DynamixelBus(SdkBus):
     """Dynamixel Protocol 2.0 bus (see ``Bus`` for the arguments)."""
 
     family = "dynamixel"
@@ -37,16 +37,6 @@ class DynamixelBus(Bus):
 
     def _close_port(self) -> None:
         self._call("close", self._port.closePort)
-
-    def _txrx(self, what: str, sid: int, tx: list[int]) -> tuple[list[int], int]:
-        rx, result, error = self._call(what, self._ph.txRxPacket, self._port, tx)
-        self._call.check(f"{what} (servo {sid})", result)
-        self.counters.transactions += 1
-        self.counters.bytes_tx += len(tx)
-        if rx is None:
-            raise BusOperationError(f"bus {self.name!r}: {what} (servo {sid}): no status returned")
-        self.counters.bytes_rx += len(rx)
-        return rx, error
 
     @staticmethod
     def _length(rx: list[int]) -> int:

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from puppet.bus.base import Bus, RawReply
+from puppet.bus.base import RawReply
+from puppet.bus.sdk import SdkBus
 from puppet.errors import BusOperationError, BusTimeoutError
 
 PKT_ID, PKT_LENGTH, PKT_INSTRUCTION, PKT_ERROR, PKT_PARAMETER0 = 2, 3, 4, 4, 5
@@ -17,24 +18,12 @@ INST_PING, INST_READ, INST_WRITE, INST_SYNC_READ, INST_SYNC_WRITE, INST_BULK_REA
 BROADCAST_ID = 0xFE
 
 
-class OneByteBus(Bus):
-    """Common primitives; subclasses set ``self._ph`` (packet handler), ``self._port`` and ``self._call``."""
+class OneByteBus(SdkBus):
+    """Common primitives of the one-byte-length framing (Dynamixel 1.0, Feetech); see ``SdkBus``."""
 
-    _ph: object
-    _port: object
     model_address: int = 0          # where the model number sits (Dynamixel 0, Feetech 3)
     firmware_address: int | None = None
     model_byte_order: str = "little"
-
-    def _txrx(self, what: str, sid: int, txpacket: list[int]) -> tuple[list[int], int]:
-        rx, result, error = self._call(what, self._ph.txRxPacket, self._port, txpacket)
-        self._call.check(f"{what} (servo {sid})", result)
-        self.counters.transactions += 1
-        self.counters.bytes_tx += len(txpacket)
-        if rx is None:
-            raise BusOperationError(f"bus {self.name!r}: {what} (servo {sid}): no status returned")
-        self.counters.bytes_rx += len(rx)
-        return rx, error
 
     def _raw_read(self, sid: int, address: int, size: int) -> RawReply:
         tx = [0] * 8

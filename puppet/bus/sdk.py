@@ -13,6 +13,7 @@ from typing import Any
 
 import serial
 
+from puppet.bus.base import Bus
 from puppet.errors import BusOperationError, BusTimeoutError, PuppetError
 
 
@@ -66,3 +67,23 @@ class SdkCall:
             raise BusOperationError(f"bus {self.bus_name!r}: {what}: corrupt reply (bad CRC/checksum or "
                                     f"truncated)")
         raise BusOperationError(f"bus {self.bus_name!r}: {what}: SDK result {result}")
+
+
+class SdkBus(Bus):
+    """A ``Bus`` whose transactions go through a vendor SDK packet handler: subclasses set ``self._ph``
+    (packet handler), ``self._port`` (port handler) and ``self._call`` (``SdkCall``)."""
+
+    _ph: Any
+    _port: Any
+    _call: SdkCall
+
+    def _txrx(self, what: str, sid: int, txpacket: list[int]) -> tuple[list[int], int]:
+        """One instruction/status exchange: the status packet (list of bytes) and its error byte."""
+        rx, result, error = self._call(what, self._ph.txRxPacket, self._port, txpacket)
+        self._call.check(f"{what} (servo {sid})", result)
+        self.counters.transactions += 1
+        self.counters.bytes_tx += len(txpacket)
+        if rx is None:
+            raise BusOperationError(f"bus {self.name!r}: {what} (servo {sid}): no status returned")
+        self.counters.bytes_rx += len(rx)
+        return rx, error

@@ -17,12 +17,13 @@ Method (Levenberg-Marquardt flavoured damped least squares):
        is spent), restart from a seeded random q inside the limits, on odd restarts only for the DoFs that
        move the targets still missed; keep the best attempt.
 
-DoFs that move none of the targets are left at their ``q0`` value.
+DoFs that move none of the targets, and the ``locked`` ones, are left at their ``q0`` value; locked
+DoFs are taken out of the problem altogether (no Jacobian columns, no state entries).
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
@@ -54,6 +55,8 @@ class IKOptions:
         null_space_gain: fraction of ``rest - q`` added per iteration in the null space (0 disables).
         rest: the q the null space pulls toward [rad or m] (default ``skeleton.rest``).
         seed: seed of the restart generator (results are deterministic for a given seed).
+        locked: names of DoFs that keep their ``q0`` value; they are excluded from the solve (stored
+            as a tuple; unknown names raise ``UnknownNameError`` in ``solve_ik``).
     """
 
     weights: Mapping[str, float] | None = None
@@ -67,8 +70,16 @@ class IKOptions:
     null_space_gain: float = 0.1
     rest: npt.ArrayLike | None = None
     seed: int = 0
+    locked: Iterable[str] = ()
 
     def __post_init__(self) -> None:
+        if isinstance(self.locked, (str, bytes)) or not isinstance(self.locked, Iterable):
+            raise KinematicsError(f"IK option locked: expected an iterable of DoF names, got {self.locked!r}")
+        locked = tuple(self.locked)
+        for name in locked:
+            if not isinstance(name, str):
+                raise KinematicsError(f"IK option locked: DoF names must be strings, got {name!r}")
+        object.__setattr__(self, "locked", locked)
         for name in ("orientation_weight", "position_tolerance", "orientation_tolerance", "damping",
                      "max_step", "null_space_gain"):
             v = getattr(self, name)
@@ -206,17 +217,27 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opt
 
 
 class _Static:
-    """Per (chain, target kinds, weights) data of the solver, cached on the chain."""
+    """Per (chain, target kinds, weights, locked DoFs) data of the solver, cached on the chain.
 
-    def __init__(self, sk: Skeleton, pb: _Problem) -> None:
+    ``cols`` selects the chain DoFs that are solved for (None: all of them); the others are locked.
+    """
+
+    def __init__(self, sk: Skeleton, pb: _Problem, cols: np.ndarray | None) -> None:
         ch = pb.chain
-        self.lo = sk.lower[ch.dofs]
-        self.hi = sk.upper[ch.dofs]
-        self.rot = ch.rot
-        self.trans = ~ch.rot
+        self.cols = cols
+        if cols is None:
+            dofs, rot, mask, di = ch.dofs, ch.rot, ch.mask, ch.dof_index
+        else:
+            dofs, rot, mask, di = ch.dofs[cols], ch.rot[cols], ch.mask[:, cols], ch.dof_index[cols]
+        self.dofs = dofs                 # global indices of the solved DoFs (the solver's state)
+        self.mask = mask                 # (t, solved DoFs): True where the DoF moves the target
+        self.lo = sk.lower[dofs]
+        self.hi = sk.upper[dofs]
+        self.rot = rot
+        self.trans = ~rot
         self.any_trans = bool(self.trans.any())
         # a rotation whose range spans a full turn wraps around instead of stopping at its limit
-        self.wrap = ch.rot & (self.hi - self.lo >= 2 * math.pi - 1e-9)
+        self.wrap = rot & (self.hi - self.lo >= 2 * math.pi - 1e-9)
         self.any_wrap = bool(self.wrap.any())
         self.pinned = (self.hi - self.lo <= 1e-12) & ~self.wrap
         self.fi = ch.frame_index
@@ -224,15 +245,15 @@ class _Static:
         self.n_pose = int(pb.pose.sum())
         self.t = len(ch.frame_index)
         self.m = 3 * self.t + 3 * self.n_pose
-        self.lin_scale = (ch.mask * pb.wp[:, None])[:, None, :]                       # (t, 1, k)
-        self.ang_scale = ((ch.mask[pb.pose] & ch.rot) * pb.wo[:, None])[:, None, :]   # (tp, 1, k)
+        self.lin_scale = (mask * pb.wp[:, None])[:, None, :]                          # (t, 1, k)
+        self.ang_scale = ((mask[pb.pose] & rot) * pb.wo[:, None])[:, None, :]         # (tp, 1, k)
         self.wp_col = pb.wp[:, None]
         self.unit_wp = bool(np.all(pb.wp == 1.0))
         self.wo_list = pb.wo.tolist()
-        self.scale_lin = not (self.unit_wp and ch.mask.all())
+        self.scale_lin = not (self.unit_wp and mask.all())
         # flat indices into the (links, 4, 4) transforms: axes z, origins o of the DoF links, frame
         # positions p, in the component orders (y, z, x) and (z, x, y) used by the cross product
-        di, fi = ch.dof_index, ch.frame_index
+        fi = ch.frame_index
         yzx, zxy = np.array([1, 2, 0]), np.array([2, 0, 1])
         z_of = lambda comp: di[None, :] * 16 + comp[:, None] * 4 + 2         # noqa: E731  (3, k)
         o_of = lambda comp: di[None, :] * 16 + comp[:, None] * 4 + 3         # noqa: E731
@@ -257,21 +278,38 @@ class _Attempt(NamedTuple):
 class _Solver:
     """One IK problem on one chain: residuals, Jacobians and the damped least-squares iteration.
 
-    The state is the chain's DoF vector ``qk`` (only the DoFs that move a target).
+    The state is the vector ``qk`` of the solved DoFs ``self.dofs``: the chain's DoFs (those that move
+    a target) without the locked ones, which stay at their values in ``q_start``.
     """
 
-    def __init__(self, sk: Skeleton, pb: _Problem, opts: IKOptions, rest: np.ndarray) -> None:
+    def __init__(self, sk: Skeleton, pb: _Problem, opts: IKOptions, rest: np.ndarray,
+                 q_start: np.ndarray, locked: frozenset[int] = frozenset()) -> None:
         ch = pb.chain
-        key = pb.key
+        cols = None
+        if locked:
+            keep = np.array([int(d) not in locked for d in ch.dofs], dtype=bool)
+            if not keep.all():
+                cols = np.flatnonzero(keep)
+        key = pb.key if cols is None else pb.key + (tuple(cols.tolist()),)
         cache = ch.cache.setdefault("ik", {})
         st = cache.get(key)
         if st is None:
             if len(cache) > 64:
                 cache.clear()
-            st = cache[key] = _Static(sk, pb)
+            st = cache[key] = _Static(sk, pb, cols)
         self.__dict__.update(st.__dict__)
         self.pb, self.opts, self.chain = pb, opts, ch
-        self.rest = rest[ch.dofs]
+        self.rest = rest[self.dofs]
+        if cols is None:
+            self.forward = ch.forward
+        else:                                       # FK of the whole chain, locked DoFs at q_start
+            full = q_start[ch.dofs]
+            chain_forward = ch.forward
+
+            def forward(qk: np.ndarray) -> np.ndarray:
+                full[cols] = qk
+                return chain_forward(full)
+            self.forward = forward
         self.ptol, self.otol = opts.position_tolerance, opts.orientation_tolerance
 
     def residual(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -325,8 +363,7 @@ class _Solver:
     def attempt(self, qk: np.ndarray, budget: int) -> _Attempt:
         """Iterate from qk (inside the limits) for at most ``budget`` linearisations."""
         opts = self.opts
-        ch = self.chain
-        forward, residual, jacobian = ch.forward, self.residual, self.jacobian
+        forward, residual, jacobian = self.forward, self.residual, self.jacobian
         W = forward(qk)
         e, perr, oerr = residual(W)
         cost = float(e @ e)
@@ -485,15 +522,19 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
             DoFs that move none of the targets keep their ``q0`` value.
         **options: see ``IKOptions`` (weights, orientation_weight, position_tolerance=1e-4 m,
             orientation_tolerance=1e-3 rad, max_iterations, restarts, damping, max_step,
-            null_space_gain, rest, seed).
+            null_space_gain, rest, seed, locked).
+            ``locked``: DoF names (an iterable of str, e.g. ``("waist",)``) that keep their (clipped)
+            ``q0`` value; they are excluded from the solve (no Jacobian columns; cheaper than pinning
+            them with lower == upper). A target that only locked DoFs move is not reached:
+            ``converged=False`` with its residuals.
 
     Returns:
         IKResult; ``converged=False`` (with the residuals of the closest solution found) when the targets
-        cannot be met, e.g. out of reach.
+        cannot be met, e.g. out of reach or moved only by locked DoFs.
 
     Raises:
         KinematicsError: NaN/inf or wrongly shaped targets or q0, bad options.
-        UnknownNameError: unknown frame names or option names (lists the valid ones).
+        UnknownNameError: unknown frame names, option names or locked DoF names (lists the valid ones).
     """
     if not isinstance(skeleton, Skeleton):
         raise KinematicsError(f"solve_ik: expected a Skeleton, got {type(skeleton).__name__}")
@@ -505,6 +546,7 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
     else:
         opts = _DEFAULT_OPTIONS
     pb = _parse_targets(skeleton, targets, opts)
+    locked = frozenset(skeleton.index(name) for name in opts.locked)   # UnknownNameError lists the DoFs
     rest = skeleton.rest if opts.rest is None else skeleton.clip(skeleton.check_q(opts.rest, "rest"))
     if q0 is None:
         q_start = skeleton.rest.copy()
@@ -513,13 +555,13 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
         if q_start.shape != (skeleton.n,) or not np.isfinite(q_start).all():
             skeleton.check_q(q0, "q0")            # raises with the full message
         q_start = np.minimum(np.maximum(q_start, skeleton.lower), skeleton.upper)
-    solver = _Solver(skeleton, pb, opts, rest)
+    solver = _Solver(skeleton, pb, opts, rest, q_start, locked)
     ch = pb.chain
-    qk = q_start[ch.dofs]
+    qk = q_start[solver.dofs]
     best = solver.attempt(qk, opts.max_iterations)
     iterations = best.iterations
     used = 0
-    if not best.converged and opts.restarts:
+    if not best.converged and opts.restarts and len(qk):
         rng = np.random.default_rng(opts.seed)
         for used in range(1, opts.restarts + 1):
             start = solver.random_start(rng, qk)
@@ -528,7 +570,7 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
                 missed = (best.perr > solver.ptol)
                 if solver.n_pose:
                     missed[pb.pose] |= best.oerr > solver.otol
-                moving = ch.mask[missed].any(axis=0)
+                moving = solver.mask[missed].any(axis=0)
                 start = np.where(moving, start, best.q)
             trial = solver.attempt(start, opts.max_iterations)
             iterations += trial.iterations
@@ -537,7 +579,7 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
             if trial.converged:
                 break
     q = q_start.copy()
-    q[ch.dofs] = best.q
+    q[solver.dofs] = best.q
     W, perr, oerr = best.W, best.perr, best.oerr
     residuals: dict[str, TargetResidual] = {}
     j = 0

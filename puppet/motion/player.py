@@ -8,7 +8,6 @@ of a redundant chain). Pure: no bus, no clock; the runner and the renderer both 
 """
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -120,9 +119,13 @@ class Player:
             goals = {n: (tg.position if tg.rotation is None else make_transform(tg.rotation, tg.position))
                      for n, tg in targets.items()}
             options = dict(self.ik_options)
-            skeleton = self._pinned(locked, q) if locked else self.skeleton
-            options.setdefault("rest", skeleton.clip(q))
-            ik = solve_ik(skeleton, goals, q0, **options)
+            options.setdefault("rest", self.skeleton.clip(q))
+            if locked:                       # locked DoFs keep this frame's layered value
+                idx = sorted(locked)
+                q0[idx] = q[idx]
+                names = self.skeleton.dof_names
+                options["locked"] = (*options.get("locked", ()), *(names[i] for i in idx))
+            ik = solve_ik(self.skeleton, goals, q0, **options)
             q = ik.q.copy()
             base[chain] = q[chain]
             in_chain = set(chain.tolist())
@@ -132,19 +135,6 @@ class Player:
         self.q_base, self.q_last = base, q
         self._pose_cache = {}
         return Frame(t, q.copy(), targets, ik)
-
-    def _pinned(self, locked: set[int], q: np.ndarray) -> Skeleton:
-        """A view of the skeleton whose ``locked`` DoFs have lower == upper == q (IK leaves them alone)."""
-        view = copy.copy(self.skeleton)
-        if hasattr(view, "_chains"):         # the IK caches limits per chain: give the view its own cache
-            view._chains = {}
-        idx = np.fromiter(locked, dtype=int)
-        value = np.clip(q[idx], self.skeleton.lower[idx], self.skeleton.upper[idx])
-        view.lower = self.skeleton.lower.copy()
-        view.upper = self.skeleton.upper.copy()
-        view.lower[idx] = value
-        view.upper[idx] = value
-        return view
 
     def frames(self, times: np.ndarray | None = None) -> list[Frame]:
         """Evaluate at ``times`` [s] (default: the timeline's control-rate frame times)."""
