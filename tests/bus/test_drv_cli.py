@@ -156,8 +156,6 @@ def test_puppet_sim_serves_a_pty_until_sigterm(fs):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
-        if "transport_pty" in (proc.stderr.read() if proc.poll() is not None else ""):
-            pytest.skip("firmware_sim pty transport not available yet")
         assert line.startswith("port: /dev/pts/"), line
         path = line.split(":", 1)[1].strip()
         from puppet.bus import open_bus
