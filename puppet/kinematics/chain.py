@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 KIND_FIXED, KIND_ROT, KIND_TRANS = 0, 1, 2
+_MIX_MAX = 32   # rotations up to which forward() uses the matrix-product form of the local motion (<= 100 kB)
 
 
 class Chain:
@@ -88,6 +89,16 @@ class Chain:
         flat = np.arange(self.n_links * 16).reshape(self.n_links, 4, 4)
         self.rot_flat = np.concatenate((flat[self.rot_links, :3, 0], flat[self.rot_links, :3, 1]),
                                        axis=1).ravel()
+        # for short chains one matrix product [cos a, sin a] @ rot_mix gives those columns (fewer numpy
+        # calls than the complex form; its cost grows with the square of the number of rotations)
+        r = len(rot_links)
+        self.rot_mix = None
+        if 0 < r <= _MIX_MAX:
+            A, B = self.rot_cs.real, -self.rot_cs.imag                       # cos a * A + sin a * B
+            mix = np.zeros((2, r, r, 6))
+            mix[0, np.arange(r), np.arange(r)] = A
+            mix[1, np.arange(r), np.arange(r)] = B
+            self.rot_mix = mix.reshape(2 * r, 6 * r)
         self.trans_links = np.array(trans_links, dtype=int)
         self.trans_k = np.array([chain_dof[int(k)] for k in trans_links], dtype=int)
         self.trans_p = self.P[self.trans_links, :3, 3].copy()
@@ -112,20 +123,26 @@ class Chain:
         if buf is None:               # per-thread scratch arrays and their per-link views, made once
             T = self.P.copy()         # entries not rewritten below stay equal to P
             W = np.empty_like(self.P)
-            steps = [(W[i], W[p] if p >= 0 else None, T[i]) for i, p in self.order]
-            buf = self._buffers.b = (T, W, T.reshape(-1), steps)
-        T, W, Tflat, steps = buf
+            roots = [(W[i], T[i]) for i, p in self.order if p < 0]            # W = T
+            steps = [(W[i], W[p], T[i]) for i, p in self.order if p >= 0]     # W = W[parent] @ T
+            cs = np.empty((2, len(self.rot_links)))
+            buf = self._buffers.b = (T, W, T.reshape(-1), roots, steps, cs.reshape(-1), cs[0], cs[1])
+        T, W, Tflat, roots, steps, cs, cos_a, sin_a = buf
         if self.has_rot:
             a = qk if self.rot_all else qk[self.rot_k]
-            Tflat[self.rot_flat] = (np.exp(1j * a)[:, None] * self.rot_cs).real.ravel()
+            if self.rot_mix is not None:
+                np.cos(a, out=cos_a)
+                np.sin(a, out=sin_a)
+                Tflat[self.rot_flat] = np.dot(cs, self.rot_mix)
+            else:
+                Tflat[self.rot_flat] = (np.exp(1j * a)[:, None] * self.rot_cs).real.ravel()
         if self.has_trans:
             T[self.trans_links, :3, 3] = self.trans_p + qk[self.trans_k][:, None] * self.trans_z
-        dot, copyto = np.dot, np.copyto
+        for w, t in roots:            # (roots first: the links are in topological order)
+            np.copyto(w, t)
+        dot = np.dot
         for w, wp, t in steps:
-            if wp is None:
-                copyto(w, t)
-            else:
-                dot(wp, t, out=w)
+            dot(wp, t, out=w)
         return W.copy()
 
     def axes(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,7 @@ Method (Levenberg-Marquardt flavoured damped least squares):
        (at most half as long as the task step), scaled so that no DoF moves more than ``max_step``;
        every iterate is clipped into the joint limits.
     4. Accept the step if the weighted error decreased (lambda halves); otherwise drop the null-space
-       term, then grow lambda 4x and retry. The first lambda is small when the expected step is short.
+       term and grow lambda 4x, and retry. The first lambda is small when the expected step is short.
     5. When an attempt stalls (the worst relative error stops shrinking, lambda saturates or the budget
        is spent), restart from a seeded random q inside the limits, on odd restarts only for the DoFs that
        move the targets still missed; keep the best attempt.
@@ -146,12 +146,12 @@ class IKResult:
 @dataclass
 class _Problem:
     chain: Chain
-    pose: np.ndarray                 # (t,) bool: pose target?
+    pose: tuple[bool, ...]           # (t,) pose target?
     positions: np.ndarray            # (t, 3) target positions [m]
     rotations: np.ndarray            # (t_pose, 3, 3) target rotations of the pose targets
-    wp: np.ndarray                   # (t,) position weights
-    wo: np.ndarray                   # (t_pose,) orientation weights (weight * orientation_weight)
-    key: tuple                       # (pose flags, weights) as plain tuples: the solver cache key
+    wp: tuple[float, ...]            # (t,) position weights
+    wo: tuple[float, ...]            # (t_pose,) orientation weights (weight * orientation_weight)
+    key: tuple                       # (pose flags, weights): the solver cache key
 
 
 def _is_rigid(a: np.ndarray, tol: float = 1e-5) -> bool:
@@ -211,9 +211,9 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opt
             raise KinematicsError(f"target {name!r}: expected a 3-vector (position) or a 4x4 transform "
                                   f"(pose), got shape {a.shape}")
         wp.append(float(w))
-    return _Problem(chain, np.array(pose, dtype=bool), np.array(poss),
-                    np.array(rots).reshape(len(rots), 3, 3), np.array(wp), np.array(wo),
-                    (tuple(pose), tuple(wp), tuple(wo)))
+    pose_t, wp_t, wo_t = tuple(pose), tuple(wp), tuple(wo)
+    return _Problem(chain, pose_t, np.array(poss), np.array(rots).reshape(len(rots), 3, 3), wp_t, wo_t,
+                    (pose_t, wp_t, wo_t))
 
 
 class _Static:
@@ -224,6 +224,8 @@ class _Static:
 
     def __init__(self, sk: Skeleton, pb: _Problem, cols: np.ndarray | None) -> None:
         ch = pb.chain
+        pose, wp, wo = np.array(pb.pose, dtype=bool), np.array(pb.wp), np.array(pb.wo)
+        self.pose = pose
         self.cols = cols
         if cols is None:
             dofs, rot, mask, di = ch.dofs, ch.rot, ch.mask, ch.dof_index
@@ -240,16 +242,19 @@ class _Static:
         self.wrap = rot & (self.hi - self.lo >= 2 * math.pi - 1e-9)
         self.any_wrap = bool(self.wrap.any())
         self.pinned = (self.hi - self.lo <= 1e-12) & ~self.wrap
+        self.any_pinned = bool(self.pinned.any())
         self.fi = ch.frame_index
-        self.pose_fi = ch.frame_index[pb.pose]
-        self.n_pose = int(pb.pose.sum())
+        self.pose_fi = ch.frame_index[pose]
+        self.n_pose = int(pose.sum())
         self.t = len(ch.frame_index)
         self.m = 3 * self.t + 3 * self.n_pose
-        self.lin_scale = (mask * pb.wp[:, None])[:, None, :]                          # (t, 1, k)
-        self.ang_scale = ((mask[pb.pose] & rot) * pb.wo[:, None])[:, None, :]         # (tp, 1, k)
-        self.wp_col = pb.wp[:, None]
-        self.unit_wp = bool(np.all(pb.wp == 1.0))
-        self.wo_list = pb.wo.tolist()
+        self.lin_scale = (mask * wp[:, None])[:, None, :]                             # (t, 1, k)
+        self.ang_scale = ((mask[pose] & rot) * wo[:, None])[:, None, :]               # (tp, 1, k)
+        self.wp_col = wp[:, None]
+        self.unit_wp = bool(np.all(wp == 1.0))
+        self.one_position = self.t == 1 and not self.n_pose
+        self.w0 = float(wp[0])
+        self.wo_list = wo.tolist()
         self.scale_lin = not (self.unit_wp and mask.all())
         # flat indices into the (links, 4, 4) transforms: axes z, origins o of the DoF links, frame
         # positions p, in the component orders (y, z, x) and (z, x, y) used by the cross product
@@ -258,9 +263,10 @@ class _Static:
         z_of = lambda comp: di[None, :] * 16 + comp[:, None] * 4 + 2         # noqa: E731  (3, k)
         o_of = lambda comp: di[None, :] * 16 + comp[:, None] * 4 + 3         # noqa: E731
         p_of = lambda comp: (fi[:, None] * 16 + comp[None, :] * 4 + 3)[:, :, None]   # noqa: E731  (t, 3, 1)
-        self.g_z = np.stack((z_of(yzx), z_of(zxy)))[:, None]                 # (2, 1, 3, k)
-        self.g_o = np.stack((o_of(zxy), o_of(yzx)))[:, None]                 # (2, 1, 3, k)
-        self.g_p = np.stack((p_of(zxy), p_of(yzx)))                          # (2, t, 3, 1)
+        g_z = np.stack((z_of(yzx), z_of(zxy)))[:, None]                      # (2, 1, 3, k)
+        g_o = np.stack((o_of(zxy), o_of(yzx)))[:, None]                      # (2, 1, 3, k)
+        g_p = np.stack((p_of(zxy), p_of(yzx)))                               # (2, t, 3, 1)
+        self.g_zpo = np.stack(np.broadcast_arrays(g_z, g_p, g_o))            # (3, 2, t, 3, k): one gather
         self.g_axis = z_of(np.arange(3))                                     # (3, k)
         self.g_pos = fi[:, None] * 16 + np.arange(3)[None, :] * 4 + 3        # (t, 3)
 
@@ -312,14 +318,19 @@ class _Solver:
             self.forward = forward
         self.ptol, self.otol = opts.position_tolerance, opts.orientation_tolerance
 
-    def residual(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Weighted residual e (m,), position errors (t,) [m], orientation errors (t_pose,) [rad]."""
+    def residual(self, W: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+        """Weighted residual e (m,), its squared norm, position errors (t,) [m], orientation errors
+        (t_pose,) [rad]."""
         pb = self.pb
         dP = pb.positions - W.reshape(-1)[self.g_pos]
+        if self.one_position:                     # one position target: e = w dP, its error |e| / w
+            ep = dP.ravel() if self.unit_wp else (dP * self.wp_col).ravel()
+            cost = float(ep @ ep)
+            return ep, cost, np.array((math.sqrt(cost) / self.w0,)), _NO_ERR
         perr = np.sqrt(np.add.reduce(dP * dP, axis=1))
         ep = dP.ravel() if self.unit_wp else (dP * self.wp_col).ravel()
         if not self.n_pose:
-            return ep, perr, _NO_ERR
+            return ep, float(ep @ ep), perr, _NO_ERR
         e = np.empty(self.m)
         e[:3 * self.t] = ep
         oerr = np.empty(self.n_pose)
@@ -333,10 +344,12 @@ class _Solver:
             e[o] = rx * w
             e[o + 1] = ry * w
             e[o + 2] = rz * w
-        return e, perr, oerr
+        return e, float(e @ e), perr, oerr
 
     def ratio(self, perr: np.ndarray, oerr: np.ndarray) -> float:
         """Largest error relative to its tolerance (<= 1: converged)."""
+        if self.one_position:
+            return perr.item(0) / self.ptol
         r = max(perr.tolist()) / self.ptol              # (tolist + max: cheaper than ndarray.max here)
         if self.n_pose:
             r = max(r, max(oerr.tolist()) / self.otol)
@@ -349,7 +362,8 @@ class _Solver:
         component order, so the whole block costs a handful of numpy calls whatever t and k are.
         """
         Wf = W.reshape(-1)
-        prod = Wf[self.g_z] * (Wf[self.g_p] - Wf[self.g_o])                  # (2, t, 3, k)
+        z, p, o = Wf[self.g_zpo]
+        prod = z * (p - o)                                                    # (2, t, 3, k)
         lin = prod[0] - prod[1]                                               # (t, 3, k)
         if self.any_trans:
             lin = np.where(self.rot, lin, Wf[self.g_axis])
@@ -365,13 +379,13 @@ class _Solver:
         opts = self.opts
         forward, residual, jacobian = self.forward, self.residual, self.jacobian
         W = forward(qk)
-        e, perr, oerr = residual(W)
-        cost = float(e @ e)
+        e, cost, perr, oerr = residual(W)
         ratio = self.ratio(perr, oerr)
         lam = -1.0
         gain = opts.null_space_gain
         max_step = opts.max_step
         lo, hi, pinned, wrap, any_wrap = self.lo, self.hi, self.pinned, self.wrap, self.any_wrap
+        any_pinned = self.any_pinned
         redundant = len(qk) > self.m // 2
         minimum, maximum, absolute = np.minimum, np.maximum, np.abs
         nonzero = np.count_nonzero          # (faster than ndarray.any on these tiny arrays)
@@ -392,18 +406,21 @@ class _Solver:
             if at_limit is not None:
                 at_lo, at_hi = at_limit
                 g = e @ J
-                blocked = pinned | (at_lo & (g < 0)) | (at_hi & (g > 0))
+                blocked = (at_lo & (g < 0)) | (at_hi & (g > 0))
+                if any_pinned:
+                    blocked |= pinned
                 if any_wrap:
                     blocked &= ~wrap
-                if nonzero(blocked):
-                    free = ~blocked
-                    if not nonzero(free):
+                n_blocked = nonzero(blocked)
+                if n_blocked:
+                    if n_blocked == len(qk):
                         return _Attempt(qk, W, cost, perr, oerr, it, False)
+                    free = ~blocked
                     J = J[:, free]
             U, s, Vt = _svd(J)
             if not len(s) or s[0] < 1e-12:                # nothing moves the targets (any more)
                 return _Attempt(qk, W, cost, perr, oerr, it, False)
-            Ute = e @ U
+            sUte = s * (e @ U)
             s2 = s * s
             scale2 = float(s2[0])                         # damping is relative to the largest singular value
             if lam < 0.0:    # first step: damp less when the expected step (~|e| / s_max [rad]) is small
@@ -416,7 +433,7 @@ class _Solver:
                     zf = zf[free]
                 nz = float(zf @ zf)
                 use_null = nz > 0.0
-                sUte, s2Vtz = s * Ute, s2 * (Vt @ zf)
+                s2Vtz = s2 * (Vt @ zf)
             while True:
                 d = s2 + (lam * lam * scale2)
                 if use_null:
@@ -424,9 +441,10 @@ class _Solver:
                     # _NULL_CAP of the task step: the secondary goal never outweighs the task
                     t = sUte / d
                     a = min(1.0, math.sqrt(_NULL_CAP2 * float(t @ t) / nz))
-                    dq = (t - (a / d) * s2Vtz) @ Vt + a * zf
+                    dq = (t - (a / d) * s2Vtz) @ Vt
+                    dq += zf if a == 1.0 else a * zf
                 else:
-                    dq = (s / d * Ute) @ Vt
+                    dq = (sUte / d) @ Vt
                 mx = max(absolute(dq).tolist())
                 if mx > max_step:
                     dq *= max_step / mx
@@ -437,16 +455,16 @@ class _Solver:
                     qn[free] += dq
                 below, above = qn <= lo, qn >= hi
                 if nonzero(below) or nonzero(above):
+                    limits_now = (below, above)
                     if any_wrap:                      # full-turn rotations wrap around instead
                         qn = qn - two_pi * (wrap & (qn > hi)) + two_pi * (wrap & (qn < lo))
                         below, above = qn <= lo, qn >= hi
+                        limits_now = (below, above) if (nonzero(below) or nonzero(above)) else None
                     qc = minimum(maximum(qn, lo), hi)
-                    limits_now = (below, above) if (nonzero(below) or nonzero(above)) else None
                 else:
                     qc, limits_now = qn, None
                 Wn = forward(qc)
-                en, pn, on = residual(Wn)
-                cn = float(en @ en)
+                en, cn, pn, on = residual(Wn)
                 if cn < cost:
                     qk, W, e, perr, oerr, cost = qc, Wn, en, pn, on, cn
                     at_limit = limits_now
@@ -455,9 +473,7 @@ class _Solver:
                     ratio = new_ratio
                     lam = max(lam * _LAMBDA_DOWN, _LAMBDA_MIN)
                     break
-                if use_null:
-                    use_null = False
-                    continue
+                use_null = False                          # a failed step: no null-space term, more damping
                 lam *= _LAMBDA_UP
                 if lam > _LAMBDA_MAX:
                     return _Attempt(qk, W, cost, perr, oerr, it, False)
@@ -489,14 +505,14 @@ def _pick_svd():
         from numpy.linalg import _umath_linalg
         raw = _umath_linalg.svd_s
         probe = np.random.default_rng(0).normal(size=(3, 5))
-        U, s, Vt = raw(probe, signature="d->ddd")
+        U, s, Vt = raw(probe)
         if not np.allclose((U * s) @ Vt, probe) or not np.allclose(s, np.linalg.svd(probe, compute_uv=False)):
             return _svd_public
     except Exception:
         return _svd_public
 
     def svd(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        U, s, Vt = raw(J, signature="d->ddd")     # (a LAPACK failure gives NaNs, caught here)
+        U, s, Vt = raw(J)                         # (J is float64; a LAPACK failure gives NaNs, caught here)
         if not s[0] < math.inf:
             return _svd_public(J)
         return U, s, Vt
@@ -569,7 +585,7 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
                 # odd restarts re-draw only the DoFs that move the targets still missed, from the best so far
                 missed = (best.perr > solver.ptol)
                 if solver.n_pose:
-                    missed[pb.pose] |= best.oerr > solver.otol
+                    missed[solver.pose] |= best.oerr > solver.otol
                 moving = solver.mask[missed].any(axis=0)
                 start = np.where(moving, start, best.q)
             trial = solver.attempt(start, opts.max_iterations)
