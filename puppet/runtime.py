@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from puppet.bus import Bus, ReadResult, open_bus
 from puppet.bus.port import latency_warning
-from puppet.bus.wire import bus_frame_time
+from puppet.bus.wire import bus_frame_time, sync_read_bytes, unicast_read_bytes
 from puppet.errors import (BusError, BusInitError, BusTimeoutError, ConfigError, PuppetError, SafetyError,
                            UnknownNameError)
 from puppet.safety import DofLimit, SafetyLayer, limits_from_rig, ramp_duration, smoothstep
@@ -28,10 +28,27 @@ if TYPE_CHECKING:
 
 #: default frame rate [Hz] of move_to and exit ramps (bounded by what the buses can carry)
 DEFAULT_RATE = 100.0
+#: Dynamixel Drive Mode bit 3: "torque on by goal update"
+DRIVE_MODE_TORQUE_ON_GOAL = 0x08
 #: Dynamixel Bus Watchdog unit [s]
 WATCHDOG_UNIT = 0.02
 #: how often a servo that stopped answering is probed again by the group reads [s]
 PROBE_INTERVAL = 1.0
+#: registers ``LiveRig.write`` refuses (besides every ``goal_*``), with the reason: writing them would let
+#: a goal bypass the safety layer or change what a tick means (so the configured limits would move)
+PROTECTED_REGISTERS = {
+    "min_position_limit": "position limits come from the rig (the safety layer enforces them)",
+    "max_position_limit": "position limits come from the rig (the safety layer enforces them)",
+    "torque_enable": "use torque(on), which re-arms from the present positions",
+    "homing_offset": "it shifts every position: recalibrate with `puppet calibrate`",
+    "drive_mode": "it can reverse the direction: set `direction` in the rig",
+    "operating_mode": "the runtime keeps the servos in position control",
+    "secondary_id": "a shared ID would make a servo execute another servo's goals",
+    "id": "the rig names the servos by ID",
+    "profile_velocity": "the runtime sets it from the DoF's max_velocity (the servo-side slew cap)",
+    "profile_acceleration": "the runtime owns the servo-side motion profile",
+    "lock": "EEPROM locking is handled by the tools that write EEPROM",
+}
 
 
 @dataclass
@@ -44,6 +61,14 @@ class CommandReport:
     ticks: dict[str, int]
     clamped: set[str] = field(default_factory=set)
     slew_limited: set[str] = field(default_factory=set)
+    torque_lost: set[str] = field(default_factory=set)
+
+
+def goal_write_enables_torque(model: Any) -> bool:
+    """Whether a Goal Position write switches the servo's torque on (Dynamixel 1.0 and Feetech): a servo
+    that lost torque (brown-out, overload unloading) would then drive to the goal with its RAM defaults
+    (no speed cap) and without a ramp from where it sagged to."""
+    return model.family == "feetech" or model.protocol == 1
 
 
 @dataclass
@@ -107,12 +132,14 @@ class LiveRig:
         self._pool = ThreadPoolExecutor(max_workers=len(buses)) if len(buses) > 1 else None
         self._closed = False
         self._started = False
+        self._limp = False          # torque(False) after start: frames refused until torque(True)
         self._last_traffic = self.now()
         self._keepalive: threading.Thread | None = None
         self._stop = threading.Event()
         self.last_positions: dict[str, float] = {}
         self.errors: dict[str, str] = {}
         self._absent: dict[str, dict[int, float]] = {}
+        self._torque_by_goal: set[tuple[str, int]] = set()   # Dynamixel Drive Mode bit 3 found at start-up
 
     # ------------------------------------------------------------------ clock
     def now(self) -> float:
@@ -168,8 +195,15 @@ class LiveRig:
         self._each_bus(self._check_bus)
         present = self.read_positions()
         hold = self.safety.start(present)
-        self._each_bus(lambda name, bus: self._arm(name, bus, hold))
+        try:
+            self._each_bus(lambda name, bus: self._arm(name, bus, hold))
+        except BaseException:
+            # some servos may already hold with torque on and the watchdog armed: apply the exit rule
+            # (watchdog off; torque off unless the rig says hold), best effort, then report the failure
+            self._each_bus_best_effort(self._disarm)
+            raise
         self._started = True
+        self._limp = False
         self._last_traffic = self.now()
         if not self.virtual and self._watchdog_buses():
             self._keepalive = threading.Thread(target=self._keepalive_loop, name="puppet-keepalive",
@@ -187,6 +221,8 @@ class LiveRig:
                 raise BusInitError(f"bus {name!r}: servo {s.id} (DoF {s.dof}) reports model number {number}, "
                                    f"the rig says {s.model.name} ({s.model.model_number})")
             self._check_mode(name, bus, s)
+            if bus.has_register(s.id, "drive_mode") and bus.read(s.id, "drive_mode") & DRIVE_MODE_TORQUE_ON_GOAL:
+                self._torque_by_goal.add((name, s.id))    # a goal write switches its torque on, as on AX
             if bus.has_register(s.id, "return_delay_time"):
                 rdt = bus.read(s.id, "return_delay_time")
                 if rdt != 0:
@@ -221,7 +257,7 @@ class LiveRig:
         ids = self._ids(name)
         if not ids:
             return
-        bus.sync_write("goal_position", {sid: hold[dof] for sid, dof in ids.items()})
+        # the speed cap first: on AX and Feetech the hold goal below already switches torque on
         for s in self._by_bus[name]:
             vmax = self.limits[s.dof].max_velocity
             if math.isfinite(vmax) and bus.has_register(s.id, "profile_velocity"):
@@ -233,6 +269,7 @@ class LiveRig:
                     if cap > 0:
                         units = min(units, cap)
                 bus.write(s.id, "profile_velocity", units)
+        bus.sync_write("goal_position", {sid: hold[dof] for sid, dof in ids.items()})
         bus.torque(True, list(ids))
         w = self.rig.safety.watchdog if watchdog else 0.0
         for s in self._by_bus[name]:
@@ -308,10 +345,12 @@ class LiveRig:
         return self.buses[s.bus].read(s.id, register)
 
     def write(self, dof: str, register: str, value: int) -> None:
-        """Write a register by name on the servo of ``dof`` [register units]. Goal registers are refused:
-        goals go through ``command`` (the safety layer)."""
-        if register.startswith("goal_") or register in ("min_position_limit", "max_position_limit"):
-            raise SafetyError(f"register {register} is written only through the safety layer (command/move_to)")
+        """Write a register by name on the servo of ``dof`` [register units]. Registers that would bypass
+        the safety layer are refused (``PROTECTED_REGISTERS``: goals, position limits, torque, and what a
+        tick means — offset, direction, mode); goals go through ``command``, torque through ``torque``."""
+        if register.startswith("goal_") or register in PROTECTED_REGISTERS:
+            why = PROTECTED_REGISTERS.get(register, "goals go through the safety layer (command/move_to)")
+            raise SafetyError(f"register {register} is not written through write(): {why}")
         s = self._servo(dof)
         self.buses[s.bus].write(s.id, register, value)
 
@@ -326,6 +365,11 @@ class LiveRig:
             raise SafetyError("the live rig is closed")
         if not self._started:
             self.start()
+        elif self._limp:
+            # the puppet may have been moved by hand: the safety layer's goals are stale, and on AX and
+            # Feetech a goal write would switch torque back on and snap the servo back to them
+            raise SafetyError("torque is off (torque(False)): call torque(True) first, which ramps from the "
+                              "present positions")
 
     def _servo_targets(self, q: Mapping[str, float]) -> dict[str, float]:
         """The servo-driven part of ``q``: DoFs of the skeleton without a servo are dropped; names that are
@@ -344,13 +388,50 @@ class LiveRig:
         actually sent."""
         self._require_started()
         t = self.now()
-        frame = self.safety.step(self._servo_targets(q), t)
-        self._write_goals(frame.ticks)
-        return CommandReport(t, frame.goals, frame.ticks, frame.clamped, frame.slew_limited)
+        targets = self._servo_targets(q)
+        lost, _ = self._torque_guard()
+        frame = self.safety.step(targets, t)
+        self._write_goals(frame.ticks, lost)
+        return CommandReport(t, frame.goals, frame.ticks, frame.clamped, frame.slew_limited, lost)
 
-    def _write_goals(self, ticks: Mapping[str, int]) -> None:
-        def write(name: str, bus: Bus) -> None:
+    def _torque_guard(self) -> tuple[set[str], dict[str, str]]:
+        """Before goals go out on a bus where a goal write switches torque on (``goal_write_enables_torque``):
+        the DoFs whose servo has torque off (one Sync Read of Torque Enable), and the hardware alarms that
+        read carried. Their goals are withheld, so a servo that browned out or unloaded stays limp instead of
+        snapping to the goal (``stream(recover=True)`` re-arms it: hold, torque on, ramp)."""
+        def one(name: str, bus: Bus) -> tuple[set[str], dict[str, str]]:
             ids = self._ids(name)
+            if not ids or not self._guarded(name):
+                return set(), {}
+            absent, now = self._absent.get(name, {}), self.now()
+            ask = [sid for sid in ids if sid not in absent or now >= absent[sid]]
+            if not ask:
+                return set(), {}
+            try:
+                res = bus.sync_read("torque_enable", ask)
+            except PuppetError:
+                return set(), {}
+            off = {ids[sid] for sid, v in res.values.items() if v == 0}
+            alarms = {ids[sid]: describe_status_error(bus.protocol, e) for sid, e in res.alarms.items()}
+            return off, alarms
+
+        lost: set[str] = set()
+        alarms: dict[str, str] = {}
+        if not any(self._guarded(name) for name in self.buses):
+            return lost, alarms                  # Dynamixel 2.0 only: no read, no thread hand-off
+        for off, al in self._each_bus(one).values():
+            lost |= off
+            alarms.update(al)
+        return lost, alarms
+
+    def _guarded(self, name: str) -> bool:
+        """Whether bus ``name`` has a servo whose torque a goal write switches on (the torque guard runs)."""
+        return any(goal_write_enables_torque(s.model) or (name, s.id) in self._torque_by_goal
+                   for s in self._by_bus[name])
+
+    def _write_goals(self, ticks: Mapping[str, int], withheld: set[str] | frozenset[str] = frozenset()) -> None:
+        def write(name: str, bus: Bus) -> None:
+            ids = {sid: dof for sid, dof in self._ids(name).items() if dof not in withheld}
             if ids:
                 bus.sync_write("goal_position", {sid: ticks[dof] for sid, dof in ids.items()})
         self._each_bus(write)
@@ -361,7 +442,13 @@ class LiveRig:
         worst = 0.0
         for name, bus in self.buses.items():
             models = [s.model for s in self._by_bus[name]]
-            worst = max(worst, bus_frame_time(bus.protocol, bus.baud, models, read_back))
+            frame = bus_frame_time(bus.protocol, bus.baud, models, read_back)
+            if self._guarded(name):                                  # the torque guard's read
+                if len(models) > 1 and all(m.sync_read for m in models):
+                    frame += sum(sync_read_bytes(bus.protocol, len(models), 1)) * 10.0 / bus.baud
+                else:
+                    frame += len(models) * sum(unicast_read_bytes(bus.protocol, 1)) * 10.0 / bus.baud
+            worst = max(worst, frame)
         return 1.0 / worst if worst > 0 else math.inf
 
     def stream(self, source: Callable[[float], Mapping[str, float] | None], rate: float,
@@ -383,6 +470,7 @@ class LiveRig:
         period = 1.0 / rate
         t_start = sched0 = self.now()
         next_torque_check = t_start + TORQUE_CHECK_PERIOD
+        rearmed: dict[str, float] = {}     # DoF -> when the torque guard last re-armed it
         k = 0
         while True:
             due = sched0 + k * period
@@ -393,8 +481,10 @@ class LiveRig:
             if q is None:
                 break
             q = self._servo_targets(q)
+            withheld = self._guard_frame(stats, recover, rearmed)
             frame = self.safety.step(q, t)
-            results = self._each_bus(lambda name, bus: self._frame_bus(name, bus, frame.ticks, read_back))
+            results = self._each_bus(lambda name, bus: self._frame_bus(name, bus, frame.ticks, read_back,
+                                                                       withheld))
             self._last_traffic = self.now()
             positions: dict[str, float] = {}
             alarmed: list[str] = []
@@ -435,14 +525,45 @@ class LiveRig:
         stats.rate = stats.frames / stats.duration if stats.duration > 0 else 0.0
         return stats
 
+    def _guard_frame(self, stats: StreamStats, recover: bool, rearmed: dict[str, float]) -> set[str]:
+        """The torque guard of one stream frame (see ``_torque_guard``): count what it found; with
+        ``recover``, recover alarmed servos (once per DoF) and re-arm the others that lost torque (hold where
+        they are, torque on, every DoF ramps in afresh) — at most once per ``TORQUE_CHECK_PERIOD`` per DoF,
+        and never one whose alarm persists after its recovery (it stays limp, reported). Returns the DoFs
+        whose goals are withheld."""
+        if self.safety.engaged:
+            return set()                 # the frame is refused (EmergencyStop): never re-arm in an e-stop
+        lost, alarms = self._torque_guard()
+        stats.alarms.update(alarms)
+        for d in lost:
+            stats.torque_lost[d] = stats.torque_lost.get(d, 0) + 1
+        if not recover or not (lost or alarms):
+            return lost
+        for d in alarms:
+            if d not in stats.recovered:
+                self.recover(d)
+                stats.recovered[d] = 1
+        lost, alarms = self._torque_guard()
+        now = self.now()
+        due = {d for d in lost if d not in alarms and now >= rearmed.get(d, -math.inf) + TORQUE_CHECK_PERIOD}
+        if due:
+            for d in due:
+                rearmed[d] = now
+            present = {**self.safety.last_goals(), **self.read_positions(strict=False)}
+            hold = self.safety.start(present)
+            for name in {self.rig.servos[d].bus for d in due}:
+                self._arm(name, self.buses[name], hold)
+            lost, _ = self._torque_guard()
+        return lost
+
     def _check_torque(self, stats: StreamStats, recover: bool) -> None:
         """Find servos that lost torque behind our back (brown-out, reboot); with ``recover``, hold them where
         they are, torque them on again and ramp every DoF in afresh from the present positions."""
         lost_buses = []
         for name, bus in self.buses.items():
             ids = self._ids(name)
-            if not ids:
-                continue
+            if not ids or self._guarded(name):
+                continue                                  # checked before every frame (_guard_frame)
             try:
                 torque = bus.sync_read("torque_enable", list(ids))
             except PuppetError:
@@ -458,11 +579,14 @@ class LiveRig:
             for name in lost_buses:
                 self._arm(name, self.buses[name], hold)
 
-    def _frame_bus(self, name: str, bus: Bus, ticks: Mapping[str, int], read_back: bool):
+    def _frame_bus(self, name: str, bus: Bus, ticks: Mapping[str, int], read_back: bool,
+                   withheld: set[str] | frozenset[str] = frozenset()):
         ids = self._ids(name)
         if not ids:
             return {}, {}, {}
-        bus.sync_write("goal_position", {sid: ticks[dof] for sid, dof in ids.items()})
+        goals = {sid: ticks[dof] for sid, dof in ids.items() if dof not in withheld}
+        if goals:
+            bus.sync_write("goal_position", goals)
         if not read_back:
             return {}, {}, {}
         return self._read_bus(name, bus)
@@ -472,8 +596,18 @@ class LiveRig:
         """Ramp smoothly (smoothstep) from the current goals to ``q`` DoF -> [rad or m] in ``duration`` [s]
         (lengthened when the velocity/acceleration limits need more), through the safety layer, then keep
         commanding ``q`` until the goals arrive (at most ``settle`` [s] more)."""
+        for what, v in (("duration", duration), ("settle", settle)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError("<move_to>", what, f"must be a finite number of seconds >= 0, got {v!r}")
         self._require_started()
         q = self._servo_targets(q)
+        for d, v in q.items():
+            try:
+                finite = math.isfinite(v)
+            except TypeError:
+                raise SafetyError(f"DoF {d!r}: target {v!r} is not a number") from None
+            if not finite:
+                raise SafetyError(f"DoF {d!r}: non-finite target {v!r}")
         start = self.safety.last_goals()
         target = {d: self.limits[d].clamp(float(q.get(d, start[d]))) for d in start}
         T = ramp_duration(start, target, self.limits, minimum=max(float(duration), 0.0))
@@ -509,7 +643,9 @@ class LiveRig:
             hold = self.safety.start(present)
             self._each_bus(lambda name, bus: self._arm(name, bus, hold, watchdog))
             self._started = True
+            self._limp = False
         else:
+            self._limp = True
             self._each_bus(lambda name, bus: bus.torque(False, list(self._ids(name))))
 
     def estop(self, torque_off: bool = False) -> None:
@@ -539,6 +675,7 @@ class LiveRig:
         present = self.read_positions()
         hold = self.safety.release(present)
         self._each_bus(lambda name, bus: self._arm(name, bus, hold))
+        self._limp = False
 
     def hardware_errors(self) -> dict[str, str]:
         """DoF -> decoded hardware error for every servo reporting one (reads the error register)."""
@@ -629,31 +766,51 @@ class LiveRig:
             self._keepalive.join(timeout=2.0)
         try:
             if self._started and run_exit:
-                if self.rig.safety.exit_pose and not self.safety.engaged:
+                if self.rig.safety.exit_pose and not self.safety.engaged and not self._limp:
                     try:
                         self.move_to(self.pose(self.rig.safety.exit_pose), 0.0, settle=1.0)
                     except (PuppetError, KeyboardInterrupt) as err:
                         self.errors["exit ramp"] = str(err) or type(err).__name__
                 self._closed = True
-
-                def finish(name: str, bus: Bus) -> None:
-                    for s in self._by_bus[name]:
-                        try:
-                            if s.model.bus_watchdog and self.rig.safety.watchdog > 0:
-                                bus.write(s.id, "bus_watchdog", 0)
-                            if self.rig.safety.exit_torque == "off":
-                                bus.write(s.id, "torque_enable", 0)
-                        except PuppetError as err:
-                            self.errors[f"exit {s.dof}"] = str(err)
-                self._each_bus(finish)
+                self._each_bus(self._disarm)
         finally:
             self._closed = True
+            if self._pool is not None:        # let every bus finish its exit sequence before closing
+                self._pool.shutdown(wait=True)
             for bus in self.buses.values():
                 bus.close()
             for sim in (self.simulator or {}).values():
                 sim.close()
-            if self._pool is not None:
-                self._pool.shutdown(wait=True)
+
+    def _disarm(self, name: str, bus: Bus) -> None:
+        """The end of the exit sequence on one bus: Bus Watchdog off, then torque off unless the rig says
+        hold; a servo that fails is recorded in ``errors`` and the others still get it. A Ctrl-C meanwhile
+        does not cut it short: the servo is tried once more, the rest still get it, then it is re-raised."""
+        interrupted: KeyboardInterrupt | None = None
+        for s in self._by_bus[name]:
+            for _attempt in range(2):
+                try:
+                    if s.model.bus_watchdog and self.rig.safety.watchdog > 0:
+                        bus.write(s.id, "bus_watchdog", 0)
+                    if self.rig.safety.exit_torque == "off":
+                        bus.write(s.id, "torque_enable", 0)
+                    break
+                except PuppetError as err:
+                    self.errors[f"exit {s.dof}"] = str(err)
+                    break
+                except KeyboardInterrupt as err:
+                    interrupted = err
+                    self.errors[f"exit {s.dof}"] = "interrupted (Ctrl-C)"
+        if interrupted is not None:
+            raise interrupted
+
+    def _each_bus_best_effort(self, fn: Callable[[str, Bus], Any]) -> None:
+        """``_each_bus`` that records failures in ``errors`` instead of raising (clean-up paths)."""
+        for name, bus in self.buses.items():
+            try:
+                fn(name, bus)
+            except Exception as err:  # noqa: BLE001 - clean-up must reach every bus
+                self.errors[f"clean-up {name}"] = str(err) or type(err).__name__
 
     @property
     def closed(self) -> bool:

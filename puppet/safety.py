@@ -11,7 +11,7 @@ Guarantees, per servo-driven DoF:
 * a target that itself moves within those limits is passed through unchanged (the limiter follows the
   target's own velocity and brakes only on the gap to it), so smooth motion is not made to lag;
 * the first goals ramp from the present positions read at start-up over at least ``startup_duration``
-  (smoothstep), so no stale goal is ever jumped to;
+  (smoothstep; the ramp too advances by at most ``MAX_STEP`` per frame), so no stale goal is ever jumped to;
 * an engaged emergency stop refuses every frame (``EmergencyStop``) until released, and a release restarts
   the start-up ramp from fresh present positions.
 """
@@ -180,7 +180,7 @@ class SafetyLayer:
         self._want: dict[str, float] | None = None
         self._t: float | None = None
         self._origin: dict[str, float] | None = None
-        self._ramp_t0: float | None = None
+        self._ramp_elapsed: float | None = None   # start-up ramp time credited so far [s]
         self._estop = False
         self._started = False
 
@@ -217,7 +217,7 @@ class SafetyLayer:
         self._vel = {d: 0.0 for d in self._goal}
         self._origin = dict(self._goal)
         self._want = None
-        self._ramp_t0 = None
+        self._ramp_elapsed = None
         self._t = None
         self._started = True
         return {d: self.limits[d].to_ticks(q) for d, q in self._goal.items()}
@@ -243,7 +243,11 @@ class SafetyLayer:
             raise SafetyError("the safety layer has not been started from present positions")
         self._check_names(target)
         for d, v in target.items():
-            if not math.isfinite(v):
+            try:
+                finite = math.isfinite(v)
+            except TypeError:
+                raise SafetyError(f"DoF {d!r}: target {v!r} is not a number") from None
+            if not finite:
                 raise SafetyError(f"DoF {d!r}: non-finite target {v!r}")
         dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), MAX_STEP)
         if self._t is None or t > self._t:
@@ -256,7 +260,7 @@ class SafetyLayer:
                 frame.clamped.add(d)
             wanted[d] = c
         if self._origin is not None:
-            wanted = self._apply_ramp(wanted, t, frame)
+            wanted = self._apply_ramp(wanted, dt, frame)
         previous = self._want
         self._want = wanted
         for d, lim in self.limits.items():
@@ -270,13 +274,14 @@ class SafetyLayer:
             frame.ticks[d] = lim.to_ticks(q)
         return frame
 
-    def _apply_ramp(self, wanted: dict[str, float], t: float, frame: SafeFrame) -> dict[str, float]:
-        if self._ramp_t0 is None:
-            self._ramp_t0 = t
+    def _apply_ramp(self, wanted: dict[str, float], dt: float, frame: SafeFrame) -> dict[str, float]:
+        # the ramp advances by the credited step min(t - t_prev, MAX_STEP), not by the clock: a stalled
+        # caller (or a clock that jumps) cannot skip it
+        self._ramp_elapsed = 0.0 if self._ramp_elapsed is None else self._ramp_elapsed + dt
         if self.startup_duration <= 0:
             self._origin = None
             return wanted
-        s = smoothstep((t - self._ramp_t0) / self.startup_duration)
+        s = smoothstep(self._ramp_elapsed / self.startup_duration)
         if s >= 1.0:
             self._origin = None
             return wanted

@@ -6,7 +6,7 @@ import sys
 import time
 from typing import Any
 
-from puppet.errors import BusError, ConfigError
+from puppet.errors import BusError, ConfigError, PuppetError
 from puppet.cli.common import PORT_HELP, port_arg
 
 #: scan protocol names -> (driver, protocol)
@@ -172,14 +172,37 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             s = rig.servos[dof]
             return live.buses[s.bus].read(s.id, OFFSET_REGISTERS[s.model.protocol][0])
 
+        originals: dict[str, int] = {}
+
         def write_offset(dof: str, value: int) -> None:
             s = rig.servos[dof]
-            live.buses[s.bus].write(s.id, OFFSET_REGISTERS[s.model.protocol][0], value)
+            bus = live.buses[s.bus]
+            originals.setdefault(dof, bus.read(s.id, OFFSET_REGISTERS[s.model.protocol][0]))
+            # Feetech: an EEPROM write persists across power-off only with Lock = 0 (default 1); without
+            # it the offset is lost at the next power-up and the calibrated zero is off by the shift
+            unlock = s.model.family == "feetech" and bus.has_register(s.id, "lock")
+            if unlock:
+                bus.write(s.id, "lock", 0)
+            try:
+                bus.write(s.id, OFFSET_REGISTERS[s.model.protocol][0], value)
+            finally:
+                if unlock:
+                    bus.write(s.id, "lock", 1)
 
         has_offset = {d for d, s in rig.servos.items() if s.model.protocol in OFFSET_REGISTERS}
         result = calibrate(rig, read_ticks, step, detect_direction=args.direction == "detect", dofs=dofs,
                            read_offset=read_offset if has_offset and not args.no_offset else None,
                            write_offset=write_offset if has_offset and not args.no_offset else None)
+        path = None
+        if result.entries:
+            try:
+                path = write_calibration(args.rig, result.entries)
+            except (OSError, PuppetError) as exc:
+                # the offsets only make sense with the zeros that go with them: put them back
+                for dof, value in originals.items():
+                    write_offset(dof, value)
+                raise PuppetError(f"cannot write the calibration beside {args.rig}: {exc}; the offset "
+                                  f"registers were restored ({', '.join(originals) or 'none changed'})") from None
     finally:
         live.close(run_exit=False)
     for dof, why in result.problems.items():
@@ -187,7 +210,6 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     for dof, value in result.offsets.items():
         print(f"{dof}: offset register set to {value} so the travel does not cross the seam")
     if result.entries:
-        path = write_calibration(args.rig, result.entries)
         for dof, e in result.entries.items():
             print(f"  {dof:<16} zero {e['zero']:>5}  direction {e['direction']:+d}")
         print(f"wrote {path}")
@@ -201,7 +223,11 @@ def _fmt(v: Any, spec: str) -> str:
 
 
 def cmd_monitor(args: argparse.Namespace) -> int:
+    import math
+
     from puppet.runtime import connect
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise ConfigError("--rate", "", f"must be a refresh rate > 0 Hz, got {args.rate:g}")
     rig = _load(args.rig)
     live = connect(rig, port_arg(args.port))
     interactive = sys.stdout.isatty() and not args.count

@@ -185,6 +185,8 @@ class OscCommands:
             targets = {**self._effectors, name: position}
             q0 = self._q.copy()
         result = solve(self.rig.skeleton, targets, q0=q0, **self._ik_options)
+        if not np.all(np.isfinite(np.asarray(result.q, float))):
+            raise _Bad("the IK solve returned non-finite joint values; target ignored")
         with self._lock:
             self._q = np.asarray(result.q, float).copy()
             self._effectors = targets
