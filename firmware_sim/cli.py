@@ -128,8 +128,14 @@ def serve(bus: SimBus, tcp: tuple[str, int] | None = None, out: TextIO | None = 
 
     out = out or sys.stdout
     stop = stop or threading.Event()
-    servers = [PtyServer(bus)]
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        # before the port line goes out: a client may signal as soon as it has seen it
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    servers = []
     try:
+        servers.append(PtyServer(bus))
         print(f"port: {servers[0].path}", file=out, flush=True)
         if tcp is not None:
             servers.append(TcpServer(bus, *tcp))
@@ -138,17 +144,11 @@ def serve(bus: SimBus, tcp: tuple[str, int] | None = None, out: TextIO | None = 
         if commands is not None:
             threading.Thread(target=_read_commands, args=(bus, commands, out, stop), daemon=True,
                              name="firmware_sim-commands").start()
-        previous = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                previous[sig] = signal.signal(sig, lambda *_: stop.set())
-        try:
-            while not stop.wait(0.5):
-                pass
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+        while not stop.wait(0.5):
+            pass
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         for server in servers:
             server.close()
         bus.close()

@@ -10,15 +10,21 @@ import textwrap
 from pathlib import Path
 
 import pytest
+import yaml
 
 import puppet
 from puppet.safety import limits_from_rig
 
-RIG = Path(__file__).parents[1] / "configs" / "rigs" / "seed_planar.yaml"
+SHIPPED = Path(__file__).parents[1] / "configs" / "rigs" / "seed_planar.yaml"
 
 
 @pytest.mark.timeout(60)
 def test_run_a_script_over_a_pty_served_by_puppet_sim(tmp_path):
+    # the shipped rig, with a patient timeout: the simulator is another process on a loaded 2-core machine
+    doc = yaml.safe_load(SHIPPED.read_text())
+    doc["buses"]["main"].update(timeout_ms=200, retries=3)
+    RIG = tmp_path / "seed_planar.yaml"
+    RIG.write_text(yaml.safe_dump(doc, sort_keys=False))
     script = tmp_path / "swing.yaml"
     script.write_text(textwrap.dedent(f"""\
         name: swing

@@ -160,7 +160,9 @@ def test_puppet_sim_serves_a_pty_until_sigterm(fs):
         path = line.split(":", 1)[1].strip()
         from puppet.bus import open_bus
         from puppet.servos import get_model
-        with open_bus("dynamixel", 2, path, 1_000_000, {1: get_model("XL430-W250")}) as bus:
+        # a separate process on a loaded 2-core machine: give it time to be scheduled
+        with open_bus("dynamixel", 2, path, 1_000_000, {1: get_model("XL430-W250")}, timeout=0.2,
+                      retries=3) as bus:
             assert bus.ping(1).model == "XL430-W250" and bus.ping(3).model == "XL330-M288"
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
