@@ -20,7 +20,7 @@ from puppet.bus.port import latency_warning
 from puppet.bus.wire import bus_frame_time, sync_read_bytes, unicast_read_bytes
 from puppet.errors import (BusError, BusInitError, BusTimeoutError, ConfigError, PuppetError, SafetyError,
                            UnknownNameError)
-from puppet.safety import DofLimit, SafetyLayer, limits_from_rig, ramp_duration, smoothstep
+from puppet.safety import DofLimit, SafetyLayer, check_finite, limits_from_rig, ramp_duration, smoothstep
 from puppet.servos.tables import describe_hardware_error, describe_status_error
 
 if TYPE_CHECKING:
@@ -601,13 +601,7 @@ class LiveRig:
                 raise ConfigError("<move_to>", what, f"must be a finite number of seconds >= 0, got {v!r}")
         self._require_started()
         q = self._servo_targets(q)
-        for d, v in q.items():
-            try:
-                finite = math.isfinite(v)
-            except TypeError:
-                raise SafetyError(f"DoF {d!r}: target {v!r} is not a number") from None
-            if not finite:
-                raise SafetyError(f"DoF {d!r}: non-finite target {v!r}")
+        check_finite(q)
         start = self.safety.last_goals()
         target = {d: self.limits[d].clamp(float(q.get(d, start[d]))) for d in start}
         T = ramp_duration(start, target, self.limits, minimum=max(float(duration), 0.0))

@@ -103,6 +103,17 @@ def limits_from_rig(rig: "Rig") -> dict[str, DofLimit]:
     return out
 
 
+def check_finite(targets: Mapping[str, float]) -> None:
+    """Raise ``SafetyError`` naming the DoF for a target [rad or m] that is not a finite number."""
+    for d, v in targets.items():
+        try:
+            finite = math.isfinite(v)
+        except TypeError:
+            raise SafetyError(f"DoF {d!r}: target {v!r} is not a number") from None
+        if not finite:
+            raise SafetyError(f"DoF {d!r}: non-finite target {v!r}")
+
+
 def smoothstep(s: float) -> float:
     """Cubic ease 3s^2 - 2s^3 on [0, 1] (clipped); peak slope 1.5, peak curvature 6."""
     s = min(max(s, 0.0), 1.0)
@@ -242,13 +253,7 @@ class SafetyLayer:
         if not self._started:
             raise SafetyError("the safety layer has not been started from present positions")
         self._check_names(target)
-        for d, v in target.items():
-            try:
-                finite = math.isfinite(v)
-            except TypeError:
-                raise SafetyError(f"DoF {d!r}: target {v!r} is not a number") from None
-            if not finite:
-                raise SafetyError(f"DoF {d!r}: non-finite target {v!r}")
+        check_finite(target)
         dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), MAX_STEP)
         if self._t is None or t > self._t:
             self._t = t

@@ -27,6 +27,7 @@ class DynamixelBus(SdkBus):
 
     family = "dynamixel"
     protocol = 2
+    sync_write_overhead = 14
 
     def __init__(self, port: str, baud: int, models: Mapping[int, ServoModel] | None = None,
                  timeout: float = 0.02, retries: int = 2, name: str = "bus") -> None:
@@ -70,17 +71,6 @@ class DynamixelBus(SdkBus):
         tx[P2_PARAM + 2:P2_PARAM + 2 + n] = list(data)
         _, error = self._txrx(f"write {n} bytes at {address}", sid, tx)
         return error
-
-    def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
-        param: list[int] = []
-        for sid, b in data.items():
-            param.append(sid)
-            param.extend(b)
-        result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param,
-                            len(param))
-        self._call.check("sync write", result)
-        self.counters.transactions += 1
-        self.counters.bytes_tx += len(param) + 14
 
     def _sync_read(self, address: int, size: int, ids: Sequence[int],
                    fast: bool) -> tuple[dict[int, RawReply], dict[int, str]]:

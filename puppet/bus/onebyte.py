@@ -63,16 +63,6 @@ class OneByteBus(SdkBus):
         _, error = self._txrx(f"write {n} bytes at {address}", sid, tx)
         return error
 
-    def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
-        param: list[int] = []
-        for sid, b in data.items():
-            param.append(sid)
-            param.extend(b)
-        result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param, len(param))
-        self._call.check("sync write", result)
-        self.counters.transactions += 1
-        self.counters.bytes_tx += len(param) + 8
-
     def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
         """Read status packets until every ID in ``sizes`` answered or the timeout the SDK armed expires;
         packets are attributed by their ID, so one missing servo does not cost the others' data."""

@@ -7,7 +7,7 @@ and turns any exception into a ``BusOperationError`` naming the bus and the oper
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,6 +76,9 @@ class SdkBus(Bus):
     _ph: Any
     _port: Any
     _call: SdkCall
+    #: bytes of a Sync Write packet besides its (ID + data) parameters: header, ID, length, instruction,
+    #: address, size and checksum (Protocol 2.0: 14; the one-byte-length framing: 8)
+    sync_write_overhead: int = 8
 
     def _txrx(self, what: str, sid: int, txpacket: list[int]) -> tuple[list[int], int]:
         """One instruction/status exchange: the status packet (list of bytes) and its error byte."""
@@ -87,3 +90,14 @@ class SdkBus(Bus):
             raise BusOperationError(f"bus {self.name!r}: {what} (servo {sid}): no status returned")
         self.counters.bytes_rx += len(rx)
         return rx, error
+
+    def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
+        """One broadcast Sync Write of ``size`` bytes at ``address``: servo ID -> its data bytes."""
+        param: list[int] = []
+        for sid, b in data.items():
+            param.append(sid)
+            param.extend(b)
+        result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param, len(param))
+        self._call.check("sync write", result)
+        self.counters.transactions += 1
+        self.counters.bytes_tx += len(param) + self.sync_write_overhead
