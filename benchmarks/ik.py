@@ -37,6 +37,7 @@ from puppet.kinematics import Effector, Joint, Skeleton, solve_ik  # noqa: E402
 from puppet.kinematics.examples import panda_arm, six_dof_arm  # noqa: E402
 from puppet.kinematics.transforms import rotation_angle  # noqa: E402
 from puppet.kinematics.urdf_export import skeleton_to_urdf  # noqa: E402
+from puppet.rig.loader import load_rig  # noqa: E402
 
 PTOL, OTOL = 1e-4, 1e-3
 BLOCK = 20
@@ -84,12 +85,7 @@ def make_cases() -> list[Case]:
     cases = [Case("7-DoF arm, position", panda_arm(), ["hand"], set(), panda_arm().rest),
              Case("7-DoF arm, pose", panda_arm(), ["hand"], {"hand"}, panda_arm().rest),
              Case("6-DoF arm, pose", six_dof_arm(), ["tool"], {"tool"}, six_dof_arm().rest)]
-    try:
-        import puppet
-        rig = puppet.load_rig(ROOT / "configs" / "rigs" / "marionette.yaml")
-    except Exception as exc:  # the rig is shipped by the rig issue; benchmark the arms without it
-        print(f"marionette skipped: {exc}", file=sys.stderr)
-        return cases
+    rig = load_rig(ROOT / "configs" / "rigs" / "marionette.yaml")
     sk = rig.skeleton
     effs = [e.name for e in sk.effectors]
     cases.append(Case(f"marionette, {len(effs)} effectors", sk, effs, {"head"} & set(effs), rig.rest(), ikpy_ok=False,

@@ -27,6 +27,7 @@ TIMINGS = ("instant", "realistic")
 FAULT_KINDS = ("drop", "corrupt", "delay", "silent", "overload", "overheat", "voltage", "brownout", "noise")
 _SERVO_CLASS = {"dynamixel2": DxlServo, "dynamixel1": AxServo, "feetech": FeetechServo}
 _ENGINE = {"dynamixel2": Dxl2Engine, "dynamixel1": Dxl1Engine, "feetech": FeetechEngine}
+_NOISE_DIRECTIONS = ("to_host", "to_servos")
 _MAX_ID = {"dynamixel2": 252, "dynamixel1": 253, "feetech": 253}
 
 _REGISTRY: "weakref.WeakValueDictionary[str, SimBus]" = weakref.WeakValueDictionary()
@@ -69,12 +70,18 @@ class SimBus:
         clock: monotonic clock [s]; default ``time.monotonic``.
         byte_timeout: inter-byte gap [s] after which a partial packet is dropped (None: never).
         seed: seed of the noise generator.
+        keep_records: keep at most about this many of the newest records in ``log_records`` (None: all;
+            a long session at 100 Hz adds some 200 records a second). The ``log`` file keeps everything.
     """
 
     def __init__(self, servos: Sequence[tuple], baud: int = 1_000_000, timing: str = "instant",
                  latency_timer: float = 0.0, log: str | None = None,
                  clock: Callable[[], float] | None = None, byte_timeout: float | None = 0.0015,
-                 seed: int = 0) -> None:
+                 seed: int = 0, keep_records: int | None = None) -> None:
+        if keep_records is not None and (isinstance(keep_records, bool) or not isinstance(keep_records, int)
+                                         or keep_records < 1):
+            raise SimConfigError(f"keep_records must be a positive integer or None, got {keep_records!r}")
+        self._keep_records = keep_records
         if timing not in TIMINGS:
             raise SimConfigError(f"timing {timing!r} is not one of: {', '.join(TIMINGS)}")
         if latency_timer < 0:
@@ -88,16 +95,24 @@ class SimBus:
         self._warp = 0.0
         self.timing = timing
         self.latency_timer = float(latency_timer)
-        self.baud = int(baud)
+        try:
+            self.baud = int(baud)
+        except (TypeError, ValueError):
+            raise SimConfigError(f"baud must be an integer [bit/s], e.g. 1000000, got {baud!r}") from None
         self.closed = False
         self._rng = random.Random(seed)
         self._t_start = self.now()
         self._line_free = self._t_start
         specs = []
         for entry in servos:
+            shape = f"servo entry {entry!r} must be (model, id) or (model, id, {{register: raw value}})"
             if not isinstance(entry, (tuple, list)) or len(entry) not in (2, 3):
-                raise SimConfigError(f"servo entry {entry!r} must be (model, id) or (model, id, {{register: value}})")
-            specs.append((get_model(str(entry[0])), int(entry[1]), dict(entry[2]) if len(entry) == 3 else {}))
+                raise SimConfigError(shape)
+            try:
+                sid, overrides = int(entry[1]), dict(entry[2]) if len(entry) == 3 else {}
+            except (TypeError, ValueError):
+                raise SimConfigError(shape) from None
+            specs.append((get_model(str(entry[0])), sid, overrides))
         families = {spec.family for spec, _, _ in specs}
         if len(families) > 1:
             raise SimConfigError(f"one protocol family per bus, got {', '.join(sorted(families))}: "
@@ -337,7 +352,11 @@ class SimBus:
                     raise SimConfigError("inject('delay') needs seconds=...")
                 if kind == "noise":
                     params.setdefault("nbytes", 4)
-                    if params.pop("direction", "to_host") == "to_servos":
+                    direction = params.pop("direction", "to_host")
+                    if direction not in _NOISE_DIRECTIONS:
+                        raise SimConfigError(f"inject('noise'): direction {direction!r} is not one of: "
+                                             f"{', '.join(_NOISE_DIRECTIONS)}")
+                    if direction == "to_servos":
                         self._servo_noise += [int(params["nbytes"])] * count
                         return
                 self._faults.append({"kind": kind, "id": id, "count": count, **params})
@@ -391,6 +410,9 @@ class SimBus:
     def _log(self, rec: dict[str, Any]) -> None:
         rec["t"] = round(rec["t"] - self._t_start, 6)
         self.log_records.append(rec)
+        keep = self._keep_records
+        if keep is not None and len(self.log_records) > keep + keep // 2 + 1:
+            del self.log_records[:len(self.log_records) - keep]   # amortised: trims once per keep/2 records
         if self._log_file is not None:
             self._log_file.write(json.dumps(rec) + "\n")
 

@@ -85,7 +85,10 @@ def parse_fault(text: str) -> tuple[str, dict]:
             elif key in ("direction",):
                 kwargs[key] = value
             else:
-                kwargs[key] = float(value) if "." in value else int(value)
+                try:
+                    kwargs[key] = int(value)
+                except ValueError:
+                    kwargs[key] = float(value)
         except ValueError:
             raise SimConfigError(f"bad fault argument {word!r} in {text!r}: use ID or key=value") from None
     return kind, kwargs

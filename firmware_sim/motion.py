@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from firmware_sim.errors import SimConfigError
+
 INF = math.inf
 
 
@@ -69,7 +71,7 @@ def plan_position(t0: float, p0: float, v0: float, goal: float, vmax: float, ama
     """
     d = goal - p0
     if vmax <= 0:
-        raise ValueError("vmax must be positive")
+        raise SimConfigError(f"plan_position: vmax must be > 0 ticks/s, got {vmax}")
     if math.isinf(amax):
         if math.isinf(vmax) or d == 0:
             return Profile(t0, goal if math.isinf(vmax) else p0, [], 0.0, "step")

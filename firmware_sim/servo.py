@@ -68,13 +68,17 @@ class SimServo:
         self.silent = False
         if overrides:
             for name, value in overrides.items():
-                if name == "present_position":
-                    self._p = float(value)
-                    continue
                 if name not in self.table.by_name:
                     raise SimConfigError(f"{self.model} has no register {name!r}; "
                                          f"choose from: {', '.join(self.registers)}")
-                self._set(name, value)
+                try:
+                    if name == "present_position":
+                        self._p = float(value)
+                    else:
+                        self._set(name, int(value))
+                except (TypeError, ValueError):
+                    raise SimConfigError(f"{self.model} id {servo_id}: register {name!r} needs a number "
+                                         f"(raw units), got {value!r}") from None
         self.persisted = bytes(self.mem)     # image that survives a power cycle (EEPROM part used)
         self._refresh(t)
 
@@ -258,6 +262,16 @@ class SimServo:
         self.persisted = bytes(self.mem)
         self.reboot(t)
 
+    def clear_multi_turn(self, t: float) -> None:
+        """Dynamixel Clear (0x10) / Feetech Reset (0x0A): bring the shaft's multi-turn count back into
+        one turn (0..4095 ticks); a torqued shaft holds there and Goal Position follows."""
+        p = self._state(t)[0] % 4096
+        self._p = p
+        if self._profile is not None:
+            self._profile = motion.Profile(t, p)
+        self._refresh(t)
+        self._set("goal_position", self._get("present_position"))
+
     def _eeprom_after_reboot(self) -> bytes:
         return bytes(self.mem)
 
@@ -324,7 +338,7 @@ class SimServo:
     def conditions(self, t: float) -> int:
         """Live fault conditions (VOLTAGE | OVERHEAT | OVERLOAD bits)."""
         bits = 0
-        volts = self._forced_volts if self._forced_volts is not None else self._volts
+        volts = self._present_volts()
         lo, hi = self._voltage_limits()
         if not lo <= volts <= hi:
             bits |= VOLTAGE

@@ -264,17 +264,9 @@ class DxlServo(SimServo):
             self._set("torque_enable", 1)
             self._hold(t)
 
-    def clear_multi_turn(self, t: float) -> None:
-        """Clear (0x10): bring the shaft's multi-turn count back into one turn (0..4095)."""
-        p = self._state(t)[0] % 4096
-        self._p = p
-        if self._profile is not None:
-            self._profile = type(self._profile)(t, p)
-        self._refresh(t)
-        self._set("goal_position", self._get("present_position"))
-
     def restore_backup(self, t: float) -> None:
         """Control Table Backup restore: EEPROM from the backup image, then reboot."""
         if self.backup is not None:
-            self.mem[:64] = self.backup[:64]
+            eeprom_end = self.spec["eeprom_end"]
+            self.mem[:eeprom_end] = self.backup[:eeprom_end]
         self.reboot(t)

@@ -82,13 +82,12 @@ class FeetechServo(SimServo):
                 self._set("goal_position", self._get("present_position"))
             elif value != 1 and self._profile is not None:
                 self._limp(t)
-        elif name in ("goal_position", "goal_speed", "goal_time"):
-            if name == "goal_position" and self._profile is None:
+        elif name == "goal_position":                   # Goal Speed/Time take effect with the next goal
+            if self._profile is None:
                 self._set("torque_enable", 1)
                 self._latched &= ~OVERLOAD
                 self._hold(t)
-            if self._profile is not None and name == "goal_position":
-                self._move(t)
+            self._move(t)
 
     # ---------------------------------------------------------------- motion
     def _offset(self) -> int:

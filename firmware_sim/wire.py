@@ -65,14 +65,12 @@ class RxQueue:
         """Drop everything, also bytes still on the wire."""
         self.segs.clear()
 
-    def next_time(self, chunk: int = 1) -> float | None:
-        """Bus time at which the next ``chunk`` unread bytes of the head segment (or all of it, if
-        fewer remain) are visible; None when empty. Servers use chunk=64 to forward whole packets
-        (as a USB adapter hands over packets, not single bytes)."""
+    def next_time(self) -> float | None:
+        """Bus time [s] at which the next unread byte of the head segment is visible; None when empty."""
         if not self.segs:
             return None
-        t0, tb, data, pos = self.segs[0]
-        return t0 + (min(len(data), pos + chunk) - 1) * tb
+        t0, tb, _, pos = self.segs[0]
+        return t0 + pos * tb
 
 
 def merge_collisions(emissions: list[tuple[float, bytes]], tb: float) -> list[tuple[float, bytearray]]:

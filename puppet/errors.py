@@ -41,6 +41,10 @@ class ScriptError(ConfigError):
     """A motion script is invalid."""
 
 
+class MotionError(PuppetError, ValueError):
+    """Bad input to the motion or puppeteering math (curves, easings, axis remaps) called directly."""
+
+
 class KinematicsError(PuppetError, ValueError):
     """Bad input to FK, Jacobians or IK: unknown frame names, wrong shapes, NaN/inf targets."""
 

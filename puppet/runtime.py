@@ -10,7 +10,7 @@ import math
 import threading
 import time
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -54,7 +54,8 @@ PROTECTED_REGISTERS = {
 @dataclass
 class CommandReport:
     """One frame sent. Attributes: t [s]; goals DoF -> [rad or m]; ticks DoF -> goal tick; clamped /
-    slew_limited: DoFs the safety layer changed."""
+    slew_limited: DoFs the safety layer changed; torque_lost: DoFs whose goal was withheld because their
+    servo had torque off (see ``LiveRig._torque_guard``)."""
 
     t: float
     goals: dict[str, float]
@@ -127,7 +128,8 @@ class LiveRig:
         self.safety = SafetyLayer(self.limits, rig.safety.startup_duration)
         self._clock = clock or time.monotonic
         self._t0 = self._clock() if not virtual else 0.0
-        self._by_bus = {b: [s for s in rig.servos_on(b)] for b in rig.buses}
+        self._by_bus = {b: list(rig.servos_on(b)) for b in rig.buses}
+        self._id_dof = {b: {s.id: s.dof for s in servos} for b, servos in self._by_bus.items()}
         self._dof_names = list(rig.skeleton.dof_names)
         self._pool = ThreadPoolExecutor(max_workers=len(buses)) if len(buses) > 1 else None
         self._closed = False
@@ -183,7 +185,8 @@ class LiveRig:
         return out
 
     def _ids(self, bus: str) -> dict[int, str]:
-        return {s.id: s.dof for s in self._by_bus[bus]}
+        """Servo ID -> DoF on ``bus`` (built once; callers must not mutate it)."""
+        return self._id_dof[bus]
 
     # ------------------------------------------------------------------ start-up
     def start(self) -> None:
@@ -498,15 +501,13 @@ class LiveRig:
                 stats.clamped[d] = stats.clamped.get(d, 0) + 1
             for d in frame.slew_limited:
                 stats.slew_limited[d] = stats.slew_limited.get(d, 0) + 1
-            for d, v in q.items():
-                lim = self.limits.get(d)
-                if lim is not None:
-                    stats.max_lag = max(stats.max_lag, abs(lim.clamp(v) - frame.goals[d]))
+            for d, v in q.items():          # q holds servo-driven DoFs only (_servo_targets)
+                stats.max_lag = max(stats.max_lag, abs(self.limits[d].clamp(v) - frame.goals[d]))
             self.last_positions.update(positions)
-            stats.positions = dict(self.last_positions)
             stats.frames += 1
             if on_frame is not None:
-                on_frame(CommandReport(t, frame.goals, frame.ticks, frame.clamped, frame.slew_limited), positions)
+                on_frame(CommandReport(t, frame.goals, frame.ticks, frame.clamped, frame.slew_limited,
+                                       set(withheld)), positions)
             if recover and alarmed:
                 for d in alarmed:
                     if d not in stats.recovered:      # once per DoF: a lasting condition is only reported
@@ -521,6 +522,7 @@ class LiveRig:
                 # (rebase the schedule) instead of bursting to catch up
                 stats.deadline_misses += 1
                 sched0 = self.now() - k * period
+        stats.positions = dict(self.last_positions)
         stats.duration = self.now() - t_start
         stats.rate = stats.frames / stats.duration if stats.duration > 0 else 0.0
         return stats
@@ -549,10 +551,7 @@ class LiveRig:
         if due:
             for d in due:
                 rearmed[d] = now
-            present = {**self.safety.last_goals(), **self.read_positions(strict=False)}
-            hold = self.safety.start(present)
-            for name in {self.rig.servos[d].bus for d in due}:
-                self._arm(name, self.buses[name], hold)
+            self._rearm({self.rig.servos[d].bus for d in due})
             lost, _ = self._torque_guard()
         return lost
 
@@ -574,10 +573,15 @@ class LiveRig:
             if lost:
                 lost_buses.append(name)
         if recover and lost_buses:
-            present = {**self.safety.last_goals(), **self.read_positions(strict=False)}
-            hold = self.safety.start(present)
-            for name in lost_buses:
-                self._arm(name, self.buses[name], hold)
+            self._rearm(lost_buses)
+
+    def _rearm(self, bus_names: Iterable[str]) -> None:
+        """Re-arm the servos of ``bus_names`` that lost torque: every DoF restarts its ramp from the present
+        positions (the last goals where a servo does not answer), the servos hold there, torque on."""
+        present = {**self.safety.last_goals(), **self.read_positions(strict=False)}
+        hold = self.safety.start(present)
+        for name in bus_names:
+            self._arm(name, self.buses[name], hold)
 
     def _frame_bus(self, name: str, bus: Bus, ticks: Mapping[str, int], read_back: bool,
                    withheld: set[str] | frozenset[str] = frozenset()):
@@ -604,7 +608,7 @@ class LiveRig:
         check_finite(q)
         start = self.safety.last_goals()
         target = {d: self.limits[d].clamp(float(q.get(d, start[d]))) for d in start}
-        T = ramp_duration(start, target, self.limits, minimum=max(float(duration), 0.0))
+        T = ramp_duration(start, target, self.limits, minimum=float(duration))
         end_by = T + settle + (self.rig.safety.startup_duration if self.safety.ramping else 0.0)
         done = {"count": 0}
 

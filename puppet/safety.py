@@ -104,8 +104,11 @@ def limits_from_rig(rig: "Rig") -> dict[str, DofLimit]:
 
 
 def check_finite(targets: Mapping[str, float]) -> None:
-    """Raise ``SafetyError`` naming the DoF for a target [rad or m] that is not a finite number."""
+    """Raise ``SafetyError`` naming the DoF for a target [rad or m] that is not a finite number (a ``bool`` is
+    refused too: ``True`` would otherwise be taken as 1 rad)."""
     for d, v in targets.items():
+        if isinstance(v, bool):
+            raise SafetyError(f"DoF {d!r}: target {v!r} is a bool, not a position [rad or m]")
         try:
             finite = math.isfinite(v)
         except TypeError:

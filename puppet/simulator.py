@@ -8,7 +8,11 @@ import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from puppet.errors import BusInitError, ConfigError
+from puppet.errors import BusInitError, ConfigError, UnknownNameError
+
+#: newest traffic records each simulated bus keeps in memory (``SimBus.log_records``, one per instruction
+#: packet, two or three a frame): over a minute of streaming at 100 Hz; a ``log`` file keeps everything
+KEEP_RECORDS = 20_000
 
 if TYPE_CHECKING:
     from puppet.rig.model import Rig
@@ -79,7 +83,8 @@ def start_buses(rig: "Rig", buses: list[str] | None = None, *, timing: str = "in
             path = None
             if log:
                 path = log.replace("{bus}", name) if "{bus}" in log or len(names) == 1 else f"{log}.{name}"
-            kwargs: dict[str, Any] = {"baud": spec.baud, "timing": timing, "log": path}
+            kwargs: dict[str, Any] = {"baud": spec.baud, "timing": timing, "log": path,
+                                      "keep_records": KEEP_RECORDS}
             if clock is not None:
                 kwargs["clock"] = clock
             sim = fs.SimBus(servos=sim_servos(rig, name), **kwargs)
@@ -99,7 +104,6 @@ def serve_bus(rig: "Rig", bus: str, *, timing: str = "instant", log: str | None 
     """``puppet sim``: serve one rig bus on a pty (first stdout line ``port: /dev/pts/N``) until SIGINT or
     SIGTERM; returns the exit status (0)."""
     if bus not in rig.buses:
-        from puppet.errors import UnknownNameError
         raise UnknownNameError("bus", bus, rig.buses)
     sims = start_buses(rig, [bus], timing=timing, log=log)
     from firmware_sim.cli import serve

@@ -51,6 +51,15 @@ def test_firmware_sim_imported_in_one_place_only():
     assert len(users) <= 1, users
 
 
+def test_printing_and_progress_bars_only_in_the_cli():
+    def prints(path: Path) -> bool:
+        return any(isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "print"
+                   for n in ast.walk(ast.parse(path.read_text(), filename=str(path))))
+    bad = [str(p) for p in files("puppet") if "puppet/cli/" not in p.as_posix()
+           and (prints(p) or any(m.split(".")[0] in ("tqdm", "matplotlib") for m in imports_of(p)))]
+    assert not bad, bad
+
+
 def test_star_import_exports_exist():
     namespace: dict = {}
     exec("from puppet import *", namespace)  # noqa: S102

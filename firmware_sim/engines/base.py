@@ -178,3 +178,17 @@ class Engine:
     def process(self, pkt: bytes, t: float, host_baud: int | None) -> Txn:
         """Execute one framed instruction packet received at ``t`` [s]."""
         raise NotImplementedError
+
+    @staticmethod
+    def _padded_read(s: "SimServo", addr: int, length: int) -> bytes:
+        """``length`` bytes of ``s``'s memory from ``addr``; past the end of the table: zeros."""
+        data = s.mem_read(addr, length)
+        return data + bytes(length - len(data))
+
+    def _describe(self, txn: Txn, addr: int, length: int, data: dict[int, bytes] | None = None) -> None:
+        """Fill the log record's address, length, register name and (decoded) written values."""
+        rec = txn.record
+        rec["address"], rec["length"] = addr, length
+        rec["register"] = self.bus.register_name(rec["ids"][0] if rec["ids"] else None, addr)
+        if data is not None:
+            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}

@@ -52,7 +52,7 @@ class Dxl1Engine(Engine):
                 self._describe(txn, addr, length)
                 for s in targets:
                     if addr + length > s.table.end:       # Range Error, data padded with zeros
-                        slot += self._reply(s, inst, RANGE_ERR, self._padded(s, addr, length))
+                        slot += self._reply(s, inst, RANGE_ERR, self._padded_read(s, addr, length))
                     else:
                         slot += self._reply(s, inst, 0, s.mem_read(addr, length))
             else:
@@ -124,20 +124,8 @@ class Dxl1Engine(Engine):
                 if s.id != sid or not s.spec.facts.get("bulk_read"):
                     continue
                 if addr + length > s.table.end:
-                    slot += self._reply(s, 0x02, RANGE_ERR, self._padded(s, addr, length))
+                    slot += self._reply(s, 0x02, RANGE_ERR, self._padded_read(s, addr, length))
                 else:
                     slot += self._reply(s, 0x02, 0, s.mem_read(addr, length))
             if slot:
                 txn.slots.append(slot)
-
-    @staticmethod
-    def _padded(s, addr: int, length: int) -> bytes:
-        data = s.mem_read(addr, length)
-        return data + bytes(length - len(data))
-
-    def _describe(self, txn: Txn, addr: int, length: int, data: dict[int, bytes] | None = None) -> None:
-        rec = txn.record
-        rec["address"], rec["length"] = addr, length
-        rec["register"] = self.bus.register_name(rec["ids"][0], addr)
-        if data is not None:
-            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}

@@ -288,11 +288,3 @@ class Dxl2Engine(Engine):
             for s in targets:
                 if s.id == sid:
                     s.protocol_write(addr, data, t)
-
-    # ------------------------------------------------------------------ log helpers
-    def _describe(self, txn: Txn, addr: int, length: int, data: dict[int, bytes] | None = None) -> None:
-        rec = txn.record
-        rec["address"], rec["length"] = addr, length
-        rec["register"] = self.bus.register_name(rec["ids"][0] if rec["ids"] else None, addr)
-        if data is not None:
-            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}

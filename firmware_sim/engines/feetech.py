@@ -48,7 +48,7 @@ class FeetechEngine(Engine):
             addr, length = params
             self._describe(txn, addr, length)
             for s in targets:
-                slot += self._reply(s, inst, self._read_bytes(s, addr, length))
+                slot += self._reply(s, inst, self._padded_read(s, addr, length))
         elif inst in (0x03, 0x04) and len(params) >= 2:
             addr, data = params[0], params[1:]
             self._describe(txn, addr, len(data), {dev_id: data})
@@ -77,8 +77,7 @@ class FeetechEngine(Engine):
         elif inst == 0x0A:
             for s in targets:
                 if s.spec["multi_turn"]:
-                    s._p = s._p % 4096
-                    s._refresh(t)
+                    s.clear_multi_turn(t)
                 slot += self._reply(s, inst)
         elif inst == 0x82 and bcast and len(params) >= 3:
             addr, length, ids = params[0], params[1], list(params[2:])
@@ -86,7 +85,7 @@ class FeetechEngine(Engine):
             self._describe(txn, addr, length)
             for sid in ids:
                 group = [s for s in targets if s.id == sid and s.spec["sync_read"]]
-                sslot = [e for s in group for e in self._reply(s, 0x02, self._read_bytes(s, addr, length))]
+                sslot = [e for s in group for e in self._reply(s, 0x02, self._padded_read(s, addr, length))]
                 if sslot:
                     txn.slots.append(sslot)
             return txn
@@ -103,15 +102,3 @@ class FeetechEngine(Engine):
         if slot and not bcast:
             txn.slots.append(slot)
         return txn
-
-    @staticmethod
-    def _read_bytes(s, addr: int, length: int) -> bytes:
-        data = s.mem_read(addr, length)
-        return data + bytes(length - len(data))           # past the end of memory: zeros
-
-    def _describe(self, txn: Txn, addr: int, length: int, data: dict[int, bytes] | None = None) -> None:
-        rec = txn.record
-        rec["address"], rec["length"] = addr, length
-        rec["register"] = self.bus.register_name(rec["ids"][0], addr)
-        if data is not None:
-            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}

@@ -282,8 +282,7 @@ class Bus(abc.ABC):
         with self.lock:
             self._check_open()
             for (address, size, _), ids in self._groups(register, values).items():
-                data = {sid: encode_value(self.register(sid, register), self.table_of(sid).byte_order,
-                                          values[sid]) for sid in ids}
+                data = {sid: self.table_of(sid).encode(register, values[sid]) for sid in ids}
                 self._sync_write(address, size, data)
 
     def sync_read(self, register: str, ids: Iterable[int] | None = None, fast: bool | None = None) -> ReadResult:

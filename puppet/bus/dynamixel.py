@@ -13,8 +13,8 @@ import dynamixel_sdk as dxl
 
 from puppet.bus.base import RawReply
 from puppet.bus.onebyte import OneByteBus
-from puppet.bus.port import make_port_handler
-from puppet.bus.sdk import DYNAMIXEL_CODES, SdkBus, SdkCall
+from puppet.bus.sdk import DYNAMIXEL_CODES, SdkBus
+from puppet.bus.wire import sync_read_bytes
 from puppet.errors import BusOperationError
 from puppet.servos.models import ServoModel
 
@@ -27,17 +27,11 @@ class DynamixelBus(SdkBus):
 
     family = "dynamixel"
     protocol = 2
-    sync_write_overhead = 14
 
     def __init__(self, port: str, baud: int, models: Mapping[int, ServoModel] | None = None,
                  timeout: float = 0.02, retries: int = 2, name: str = "bus") -> None:
         super().__init__(port, baud, models, timeout, retries, name)
-        self._port = make_port_handler(dxl.PortHandler, port, baud, timeout)
-        self._ph = dxl.PacketHandler(2.0)
-        self._call = SdkCall(name, port, self._port, DYNAMIXEL_CODES, timeout)
-
-    def _close_port(self) -> None:
-        self._call("close", self._port.closePort)
+        self._open(dxl.PortHandler, dxl.PacketHandler(2.0), DYNAMIXEL_CODES)
 
     @staticmethod
     def _length(rx: list[int]) -> int:
@@ -77,36 +71,16 @@ class DynamixelBus(SdkBus):
         ids = list(ids)
         result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids), fast)
         self._call.check("sync read", result)
-        self.counters.bytes_tx += len(ids) + 14
+        self.counters.bytes_tx += sync_read_bytes(self.protocol, len(ids), size)[0]
         if fast:
             return self._collect_fast(size, ids)
         return self._collect("sync read", {sid: size for sid in ids})
 
-    def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
-        replies: dict[int, RawReply] = {}
-        pending = dict(sizes)
-        last = "no reply"
-        while pending:
-            rx, result = self._call(what, self._ph.rxPacket, self._port, False)
-            if result == DYNAMIXEL_CODES.timeout:
-                last = f"no reply within {1000 * self.timeout:.0f} ms"
-                break
-            if result != DYNAMIXEL_CODES.success:
-                self.counters.corrupt += 1
-                last = "corrupt reply"
-                if self._port.isPacketTimeout():
-                    break
-                continue
-            self.counters.bytes_rx += len(rx)
-            sid = rx[P2_ID]
-            if sid in pending:
-                size = pending.pop(sid)
-                n = self._length(rx) - 4
-                replies[sid] = RawReply(bytes(rx[P2_PARAM + 1:P2_PARAM + 1 + min(n, size)]), rx[P2_ERR])
-        self.counters.transactions += 1
-        if pending:
-            self.counters.timeouts += 1
-        return replies, {sid: last for sid in pending}
+    def _rx_status(self, what: str) -> tuple[list[int], int]:
+        return self._call(what, self._ph.rxPacket, self._port, False)   # False: not a Fast Sync Read
+
+    def _status(self, rx: list[int]) -> tuple[int, list[int], int]:
+        return rx[P2_ID], rx[P2_PARAM + 1:P2_PARAM + 1 + self._length(rx) - 4], rx[P2_ERR]
 
     def _collect_fast(self, size: int, ids: list[int]) -> tuple[dict[int, RawReply], dict[int, str]]:
         """One combined Fast Sync Read status (ID 0xFE): segments ERR ID DATA CRC, in any order."""
@@ -167,12 +141,7 @@ class Dynamixel1Bus(OneByteBus):
     def __init__(self, port: str, baud: int, models: Mapping[int, ServoModel] | None = None,
                  timeout: float = 0.02, retries: int = 2, name: str = "bus") -> None:
         super().__init__(port, baud, models, timeout, retries, name)
-        self._port = make_port_handler(dxl.PortHandler, port, baud, timeout)
-        self._ph = dxl.PacketHandler(1.0)
-        self._call = SdkCall(name, port, self._port, DYNAMIXEL_CODES, timeout)
-
-    def _close_port(self) -> None:
-        self._call("close", self._port.closePort)
+        self._open(dxl.PortHandler, dxl.PacketHandler(1.0), DYNAMIXEL_CODES)
 
     def _bulk_read(self, items: Sequence[tuple[int, int, int]]) -> tuple[dict[int, RawReply], dict[int, str]]:
         param: list[int] = []

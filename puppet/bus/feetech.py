@@ -15,8 +15,8 @@ import scservo_sdk as scs
 
 from puppet.bus.base import RawReply
 from puppet.bus.onebyte import OneByteBus
-from puppet.bus.port import make_port_handler
-from puppet.bus.sdk import SCSERVO_CODES, SdkCall
+from puppet.bus.sdk import SCSERVO_CODES
+from puppet.bus.wire import sync_read_bytes
 from puppet.errors import BusError
 from puppet.servos.models import ServoModel
 
@@ -36,17 +36,13 @@ class FeetechBus(OneByteBus):
         self.protocol = protocol
         self.model_byte_order = "little" if protocol == "sts" else "big"
         super().__init__(port, baud, models, timeout, retries, name)
-        self._port = make_port_handler(scs.PortHandler, port, baud, timeout)
-        self._ph = scs.protocol_packet_handler()   # not scs.PacketHandler(end): that flips a global
-        self._call = SdkCall(name, port, self._port, SCSERVO_CODES, timeout)
-
-    def _close_port(self) -> None:
-        self._call("close", self._port.closePort)
+        # not scs.PacketHandler(end): that flips a global byte order
+        self._open(scs.PortHandler, scs.protocol_packet_handler(), SCSERVO_CODES)
 
     def _sync_read(self, address: int, size: int, ids: Sequence[int],
                    fast: bool) -> tuple[dict[int, RawReply], dict[int, str]]:
         ids = list(ids)
         result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids))
         self._call.check("sync read", result)
-        self.counters.bytes_tx += len(ids) + 8
+        self.counters.bytes_tx += sync_read_bytes(self.protocol, len(ids), size)[0]
         return self._collect("sync read", {sid: size for sid in ids})

@@ -7,8 +7,6 @@ SDKs' word helpers (scservo_sdk's depend on a process-wide byte-order switch).
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 from puppet.bus.base import RawReply
 from puppet.bus.sdk import SdkBus
 from puppet.errors import BusOperationError, BusTimeoutError
@@ -25,7 +23,7 @@ class OneByteBus(SdkBus):
     firmware_address: int | None = None
     model_byte_order: str = "little"
 
-    def _raw_read(self, sid: int, address: int, size: int) -> RawReply:
+    def _read(self, sid: int, address: int, size: int) -> RawReply:
         tx = [0] * 8
         tx[PKT_ID], tx[PKT_LENGTH], tx[PKT_INSTRUCTION] = sid, 4, INST_READ
         tx[PKT_PARAMETER0], tx[PKT_PARAMETER0 + 1] = address, size
@@ -37,19 +35,16 @@ class OneByteBus(SdkBus):
                                     f"bytes)")
         return RawReply(data, error)
 
-    def _read(self, sid: int, address: int, size: int) -> RawReply:
-        return self._raw_read(sid, address, size)
-
     def _ping(self, sid: int) -> tuple[int, int | None]:
         tx = [0] * 6
         tx[PKT_ID], tx[PKT_LENGTH], tx[PKT_INSTRUCTION] = sid, 2, INST_PING
         self._txrx("ping", sid, tx)
-        model = self._raw_read(sid, self.model_address, 2)
+        model = self._read(sid, self.model_address, 2)
         number = int.from_bytes(model.data[:2], self.model_byte_order)
         firmware = None
         if self.firmware_address is not None:
             try:
-                firmware = self._raw_read(sid, self.firmware_address, 1).data[0]
+                firmware = self._read(sid, self.firmware_address, 1).data[0]
             except (BusTimeoutError, BusOperationError, IndexError):
                 firmware = None
         return number, firmware
@@ -63,30 +58,5 @@ class OneByteBus(SdkBus):
         _, error = self._txrx(f"write {n} bytes at {address}", sid, tx)
         return error
 
-    def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
-        """Read status packets until every ID in ``sizes`` answered or the timeout the SDK armed expires;
-        packets are attributed by their ID, so one missing servo does not cost the others' data."""
-        replies: dict[int, RawReply] = {}
-        pending = dict(sizes)
-        last = "no reply"
-        while pending:
-            rx, result = self._call(what, self._ph.rxPacket, self._port)
-            if result == self._call.codes.timeout:
-                last = f"no reply within {1000 * self.timeout:.0f} ms"
-                break
-            if result != self._call.codes.success:
-                self.counters.corrupt += 1
-                last = "corrupt reply"
-                if self._port.isPacketTimeout():
-                    break
-                continue
-            self.counters.bytes_rx += len(rx)
-            sid = rx[PKT_ID]
-            if sid in pending:
-                size = pending.pop(sid)
-                n = rx[PKT_LENGTH] - 2
-                replies[sid] = RawReply(bytes(rx[PKT_PARAMETER0:PKT_PARAMETER0 + min(n, size)]), rx[PKT_ERROR])
-        self.counters.transactions += 1
-        if pending:
-            self.counters.timeouts += 1
-        return replies, {sid: last for sid in pending}
+    def _status(self, rx: list[int]) -> tuple[int, list[int], int]:
+        return rx[PKT_ID], rx[PKT_PARAMETER0:PKT_PARAMETER0 + rx[PKT_LENGTH] - 2], rx[PKT_ERROR]

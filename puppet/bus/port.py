@@ -21,6 +21,10 @@ from puppet.errors import BusInitError
 LATENCY_FIX = "echo 1 | sudo tee {path}"
 
 
+class UnsupportedBaudError(BusInitError):
+    """The vendor SDK cannot run the port at the baud rate asked for (the message lists the valid ones)."""
+
+
 def make_port_handler(sdk_port_handler: type, port: str, baud: int, timeout: float,
                       discard_stale_input: bool = True, read_timeout: float | None = None) -> Any:
     """Build and open an SDK ``PortHandler`` subclass instance on ``port`` (device path or pyserial URL).
@@ -38,7 +42,8 @@ def make_port_handler(sdk_port_handler: type, port: str, baud: int, timeout: flo
             plus at most one ``read_timeout``. Default: 1 ms, or 0 (non-blocking polls) for the in-process
             simulator (``sim://``), whose timed reads wake per byte.
 
-    Raises ``BusInitError`` with the reason (unsupported baud, port missing/busy).
+    Raises ``UnsupportedBaudError`` (a ``BusInitError``) for a baud the SDK does not accept, ``BusInitError``
+    for a port that is missing or busy.
     """
 
     class _Port(sdk_port_handler):  # type: ignore[misc, valid-type]
@@ -72,7 +77,7 @@ def make_port_handler(sdk_port_handler: type, port: str, baud: int, timeout: flo
         accepted = [b for b in (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 230400, 250000,
                                 460800, 500000, 576000, 921600, 1000000, 1152000, 2000000, 2500000,
                                 3000000, 3500000, 4000000) if handler.getCFlagBaud(b) > 0]
-        raise BusInitError(f"port {port}: baud {baud} is not supported by "
+        raise UnsupportedBaudError(f"port {port}: baud {baud} is not supported by "
                            f"{sdk_port_handler.__module__.split('.')[0]} (valid choices: "
                            f"{', '.join(map(str, accepted))})")
     try:

@@ -13,7 +13,9 @@ from typing import Any
 
 import serial
 
-from puppet.bus.base import Bus
+from puppet.bus.base import OPEN_BUSES, Bus, RawReply
+from puppet.bus.port import make_port_handler
+from puppet.bus.wire import sync_write_bytes
 from puppet.errors import BusOperationError, BusTimeoutError, PuppetError
 
 
@@ -70,15 +72,28 @@ class SdkCall:
 
 
 class SdkBus(Bus):
-    """A ``Bus`` whose transactions go through a vendor SDK packet handler: subclasses set ``self._ph``
-    (packet handler), ``self._port`` (port handler) and ``self._call`` (``SdkCall``)."""
+    """A ``Bus`` whose transactions go through a vendor SDK packet handler: subclasses call ``_open`` from
+    their ``__init__``, which sets ``self._ph`` (packet handler), ``self._port`` (port handler) and
+    ``self._call`` (``SdkCall``)."""
 
     _ph: Any
     _port: Any
     _call: SdkCall
-    #: bytes of a Sync Write packet besides its (ID + data) parameters: header, ID, length, instruction,
-    #: address, size and checksum (Protocol 2.0: 14; the one-byte-length framing: 8)
-    sync_write_overhead: int = 8
+
+    def _open(self, sdk_port_handler: type, packet_handler: Any, codes: ResultCodes) -> None:
+        """Open the port (``make_port_handler``) and set ``_port``, ``_ph`` and ``_call``. A bus whose port
+        cannot be opened is marked closed, so it is not left registered as an open bus."""
+        try:
+            self._port = make_port_handler(sdk_port_handler, self.port, self.baud, self.timeout)
+        except BaseException:
+            self._closed = True
+            OPEN_BUSES.discard(self)
+            raise
+        self._ph = packet_handler
+        self._call = SdkCall(self.name, self.port, self._port, codes, self.timeout)
+
+    def _close_port(self) -> None:
+        self._call("close", self._port.closePort)
 
     def _txrx(self, what: str, sid: int, txpacket: list[int]) -> tuple[list[int], int]:
         """One instruction/status exchange: the status packet (list of bytes) and its error byte."""
@@ -91,6 +106,41 @@ class SdkBus(Bus):
         self.counters.bytes_rx += len(rx)
         return rx, error
 
+    def _rx_status(self, what: str) -> tuple[list[int], int]:
+        """Receive one status packet: (its bytes, the SDK result code)."""
+        return self._call(what, self._ph.rxPacket, self._port)
+
+    def _status(self, rx: list[int]) -> tuple[int, list[int], int]:
+        """A status packet's (ID, parameter bytes, error byte) (framing-specific)."""
+        raise NotImplementedError
+
+    def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
+        """Read status packets until every ID in ``sizes`` (ID -> data size) answered or the timeout the SDK
+        armed expires; packets are attributed by their ID, so one missing servo does not cost the others'
+        data. Returns (replies by ID, missing ID -> reason)."""
+        replies: dict[int, RawReply] = {}
+        pending = dict(sizes)
+        last = "no reply"
+        while pending:
+            rx, result = self._rx_status(what)
+            if result == self._call.codes.timeout:
+                last = f"no reply within {1000 * self.timeout:.0f} ms"
+                break
+            if result != self._call.codes.success:
+                self.counters.corrupt += 1
+                last = "corrupt reply"
+                if self._port.isPacketTimeout():
+                    break
+                continue
+            self.counters.bytes_rx += len(rx)
+            sid, params, error = self._status(rx)
+            if sid in pending:
+                replies[sid] = RawReply(bytes(params[:pending.pop(sid)]), error)
+        self.counters.transactions += 1
+        if pending:
+            self.counters.timeouts += 1
+        return replies, {sid: last for sid in pending}
+
     def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
         """One broadcast Sync Write of ``size`` bytes at ``address``: servo ID -> its data bytes."""
         param: list[int] = []
@@ -100,4 +150,4 @@ class SdkBus(Bus):
         result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param, len(param))
         self._call.check("sync write", result)
         self.counters.transactions += 1
-        self.counters.bytes_tx += len(param) + self.sync_write_overhead
+        self.counters.bytes_tx += sync_write_bytes(self.protocol, len(data), size)

@@ -15,7 +15,7 @@ def sync_read_bytes(protocol: int | str, n: int, size: int, fast: bool = False) 
     """(instruction bytes, reply bytes) of one (Fast) Sync Read of ``size`` bytes from ``n`` servos."""
     if protocol == 2:
         tx = 14 + n
-        rx = (8 + n * (size + 4) + 0) if fast else n * (11 + size)
+        rx = 8 + n * (size + 4) if fast else n * (11 + size)   # fast: one status, ERR ID DATA CRC per servo
         return tx, rx
     return 8 + n, n * (6 + size)
 

@@ -6,7 +6,7 @@ import sys
 import time
 from typing import Any
 
-from puppet.errors import BusError, ConfigError, PuppetError
+from puppet.errors import ConfigError, PuppetError
 from puppet.cli.common import PORT_HELP, port_arg
 
 #: scan protocol names -> (driver, protocol)
@@ -45,7 +45,7 @@ def _print_diagnostics(live) -> None:
 # ---------------------------------------------------------------------------------------------- scan
 def cmd_scan(args: argparse.Namespace) -> int:
     from puppet.bus import open_bus
-    from puppet.bus.port import latency_warning
+    from puppet.bus.port import UnsupportedBaudError, latency_warning
     warning = latency_warning(args.port)
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
@@ -58,10 +58,8 @@ def cmd_scan(args: argparse.Namespace) -> int:
         for baud in args.baud or DEFAULT_BAUDS:
             try:
                 bus = open_bus(driver, protocol, args.port, baud, timeout=args.timeout, retries=0, name="scan")
-            except BusError as exc:
-                if "not supported" in str(exc):
-                    continue
-                raise
+            except UnsupportedBaudError:
+                continue                    # e.g. 4 Mbit/s with scservo_sdk: the other protocols still run
             try:
                 results = bus.scan(args.ids)
             finally:
@@ -177,7 +175,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         def write_offset(dof: str, value: int) -> None:
             s = rig.servos[dof]
             bus = live.buses[s.bus]
-            originals.setdefault(dof, bus.read(s.id, OFFSET_REGISTERS[s.model.protocol][0]))
+            if dof not in originals:       # the value before calibration (not re-read when restoring)
+                originals[dof] = bus.read(s.id, OFFSET_REGISTERS[s.model.protocol][0])
             # Feetech: an EEPROM write persists across power-off only with Lock = 0 (default 1); without
             # it the offset is lost at the next power-up and the calibrated zero is off by the shift
             unlock = s.model.family == "feetech" and bus.has_register(s.id, "lock")
@@ -231,6 +230,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     rig = _load(args.rig)
     live = connect(rig, port_arg(args.port))
     interactive = sys.stdout.isatty() and not args.count
+    kinds = {d.name: d.kind for d in rig.skeleton.dofs}
     n = 0
     try:
         _print_diagnostics(live)
@@ -243,8 +243,8 @@ def cmd_monitor(args: argparse.Namespace) -> int:
             for dof, s in rig.servos.items():
                 r = rows.get(dof, {})
                 pos = r.get("position")
-                if pos is not None and rig.skeleton.dofs[list(rig.skeleton.dof_names).index(dof)].kind == "rotation":
-                    pos = pos * 57.29577951308232
+                if pos is not None and kinds[dof] == "rotation":
+                    pos = math.degrees(pos)
                 print(f"{dof:<16} {s.bus:<6} {s.id:>3} {_fmt(pos, '11.2f')} {_fmt(r.get('ticks'), '6d')} "
                       f"{_fmt(r.get('load'), '6d')} {_fmt(r.get('temperature'), '5d')} "
                       f"{_fmt(r.get('voltage'), '5.1f')}  {r.get('error', '')}", flush=True)

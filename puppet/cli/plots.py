@@ -52,7 +52,7 @@ def plot_run(log: Any, stats: Any, timeline: Any, rig: Any, path: str | Path) ->
     cols = _moving(log)
     t = np.array(log.t)
     cmd, goals, present = log.array("commanded"), log.array("goals"), log.array("present")
-    effectors = sorted(log.targets) or []
+    effectors = sorted(log.targets)
     n_joint = len(cols)
     ncols = 4 if n_joint > 6 else 3 if n_joint > 2 else max(n_joint, 1)
     nrows = math.ceil(n_joint / ncols) + 1
@@ -90,27 +90,22 @@ def plot_run(log: Any, stats: Any, timeline: Any, rig: Any, path: str | Path) ->
     ax3 = (fig.add_subplot(gs[nrows - 1, : max(ncols - 1, 1)], projection="3d")
            if ncols > 1 and effectors else None)
     if ax3 is not None:
-        if effectors:
-            cols_all = {d: sk.index(d) for d in log.dofs}
-            for name in effectors:
-                pts = np.array([p for _, p in log.targets[name]])
-                ax3.plot(pts[:, 0], pts[:, 1], pts[:, 2], "--", lw=1, label=f"{name} target")
-                if log.read_back:
-                    reached = []
-                    for k, _ in log.targets[name]:
-                        q, pres = log.q[k], present[k]
-                        qq = q.copy()
-                        for d, i in cols_all.items():
-                            v = pres[log.dofs.index(d)]
-                            if not math.isnan(v):
-                                qq[i] = v
-                        reached.append(sk.frame(qq, name)[:3, 3])
-                    r = np.array(reached)
-                    ax3.plot(r[:, 0], r[:, 1], r[:, 2], lw=1.2, label=f"{name} reached")
-            ax3.legend(fontsize=6)
-            _equal_3d(ax3, np.vstack([np.array([p for _, p in log.targets[n]]) for n in effectors]))
-        else:
-            ax3.text2D(0.3, 0.5, "no IK targets in this script", transform=ax3.transAxes)
+        servo_cols = [(k, sk.index(d)) for k, d in enumerate(log.dofs)]
+        for name in effectors:
+            pts = np.array([p for _, p in log.targets[name]])
+            ax3.plot(pts[:, 0], pts[:, 1], pts[:, 2], "--", lw=1, label=f"{name} target")
+            if log.read_back:
+                reached = []
+                for k, _ in log.targets[name]:
+                    qq = log.q[k].copy()
+                    for c, i in servo_cols:
+                        if not math.isnan(present[k, c]):
+                            qq[i] = present[k, c]
+                    reached.append(sk.frame(qq, name)[:3, 3])
+                r = np.array(reached)
+                ax3.plot(r[:, 0], r[:, 1], r[:, 2], lw=1.2, label=f"{name} reached")
+        ax3.legend(fontsize=6)
+        _equal_3d(ax3, np.vstack([np.array([p for _, p in log.targets[n]]) for n in effectors]))
         ax3.set_title("effector paths [m]", fontsize=9)
         ax3.tick_params(labelsize=6)
     axt = fig.add_subplot(gs[nrows - 1, ncols - 1] if ax3 is not None else gs[nrows - 1, :])
@@ -175,14 +170,10 @@ def _bounds(rig: Any, qs: list[np.ndarray]) -> tuple[np.ndarray, float]:
 
 def _axes(fig: Any, center: np.ndarray, r: float, title: str) -> Any:
     ax = fig.add_subplot(projection="3d")
-    ax.set_xlim(center[0] - r, center[0] + r)
-    ax.set_ylim(center[1] - r, center[1] + r)
-    ax.set_zlim(center[2] - r, center[2] + r)
+    _axes_reset(ax, center, r, title)
     ax.set_xlabel("x [m]", fontsize=8)
     ax.set_ylabel("y [m]", fontsize=8)
     ax.set_zlabel("z [m]", fontsize=8)
-    ax.tick_params(labelsize=6)
-    ax.set_title(title, fontsize=10)
     ax.view_init(elev=15, azim=25)
     return ax
 

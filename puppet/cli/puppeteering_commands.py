@@ -154,7 +154,7 @@ def _print_follow(report, rig) -> None:
 
 def cmd_mocap(args: argparse.Namespace) -> int:
     from puppet.puppeteering.bvh import load_bvh
-    from puppet.puppeteering.mapping import load_mocap_map, rotation_mask
+    from puppet.puppeteering.mapping import load_mocap_map
     from puppet.puppeteering.retarget import retarget_clip
     from puppet.puppeteering.script_out import relative_rig_path, trajectory_script, write_script
 
@@ -178,7 +178,7 @@ def cmd_mocap(args: argparse.Namespace) -> int:
             print(f"  {what}: " + ", ".join(f"{d} ({n} frames)" for d, n in counts.items()))
     if args.out:
         servo_dofs = [d for d in traj.dof_names if d in rig.servos] or list(traj.dof_names)
-        script = trajectory_script(traj, rotation_mask(rig.skeleton), name=Path(args.out).stem,
+        script = trajectory_script(traj, rig.skeleton.rotational, name=Path(args.out).stem,
                                    rate=args.rate, rig=relative_rig_path(rig.path, args.out), dofs=servo_dofs,
                                    tolerance=math.radians(args.tolerance),
                                    description=f"retargeted from {Path(clip.name).name} with "

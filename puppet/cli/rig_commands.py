@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from puppet.errors import KinematicsError, PuppetError, UnknownNameError
+from puppet.errors import KinematicsError, UnknownNameError
 from puppet.kinematics.transforms import matrix_to_quat, matrix_to_rpy, quat_to_matrix
 from puppet.rig.loader import load_rig
 from puppet.rig.model import Rig
@@ -96,14 +96,12 @@ def _parse_q(rig: Rig, items: list[str], pose: str | None) -> np.ndarray:
         name, sep, value = item.partition("=")
         if not sep:
             raise KinematicsError(f"--q {item!r}: expected NAME=VALUE")
-        if name not in rig.skeleton.dof_names:
-            raise UnknownNameError("DoF", name, rig.skeleton.dof_names)
+        i = rig.skeleton.index(name)  # UnknownNameError lists the DoFs
         try:
             v = float(value)
         except ValueError:
             raise KinematicsError(f"--q {item!r}: {value!r} is not a number") from None
-        unit, _ = _unit(rig, name)
-        q[rig.skeleton.index(name)] = v * unit
+        q[i] = v * _unit(rig, name)[0]
     return q
 
 
@@ -177,6 +175,3 @@ def cmd_ik(args: argparse.Namespace) -> int:
         for n, v in _q_dict(rig, res.q).items():
             print(f"  {n:<24} {v:10.4f} {_unit(rig, n)[1]}")
     return 0 if res.converged else 1
-
-
-__all__ = ["register", "PuppetError"]

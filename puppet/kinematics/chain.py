@@ -60,7 +60,6 @@ class Chain:
             par.append(local[i] if i >= 0 else -1)
             mats.append(M)
         self.n_links = len(keep)
-        self.parent = par
         self.P = np.array(mats).reshape(len(keep), 4, 4)
         self.order = list(enumerate(par))
         dof_links = [k for k, g in enumerate(keep) if kind[g] != KIND_FIXED]

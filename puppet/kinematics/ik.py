@@ -226,7 +226,6 @@ class _Static:
         ch = pb.chain
         pose, wp, wo = np.array(pb.pose, dtype=bool), np.array(pb.wp), np.array(pb.wo)
         self.pose = pose
-        self.cols = cols
         if cols is None:
             dofs, rot, mask, di = ch.dofs, ch.rot, ch.mask, ch.dof_index
         else:
@@ -243,7 +242,6 @@ class _Static:
         self.any_wrap = bool(self.wrap.any())
         self.pinned = (self.hi - self.lo <= 1e-12) & ~self.wrap
         self.any_pinned = bool(self.pinned.any())
-        self.fi = ch.frame_index
         self.pose_fi = ch.frame_index[pose]
         self.n_pose = int(pose.sum())
         self.t = len(ch.frame_index)
@@ -521,9 +519,9 @@ def _pick_svd():
 
 _svd = _pick_svd()
 _FULL_DAMPING_STEP = 1.0   # [rad]: expected first steps at least this long get the full initial damping
-_LAMBDA_DOWN, _LAMBDA_UP, _LAMBDA_MIN, _LAMBDA_MAX = 0.5, 4.0, 1e-4, 10.0
+_LAMBDA_DOWN, _LAMBDA_UP, _LAMBDA_MIN, _LAMBDA_MAX = 0.5, 4.0, 1e-4, 10.0   # Levenberg-Marquardt damping schedule
 #: stuck: this many accepted steps in a row each keep more than this share of the worst relative error
-_STALL_STEPS, _STALL_RATIO = 4, 0.9   # Levenberg-Marquardt damping schedule
+_STALL_STEPS, _STALL_RATIO = 4, 0.9
 _DEFAULT_OPTIONS = IKOptions()
 
 

@@ -21,7 +21,7 @@ from puppet.kinematics.model import Dof
 from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import matrix_to_rpy
 
-__all__ = ["skeleton_to_urdf", "urdf_joint_names"]
+__all__ = ["skeleton_to_urdf"]
 
 _BIG = 1e6
 
@@ -44,11 +44,6 @@ def _base_name(skeleton: Skeleton) -> str:
                                               for d in skeleton.dof_names):
         name += "_"
     return name
-
-
-def urdf_joint_names(skeleton: Skeleton) -> list[str]:
-    """The URDF joint names of the DoFs, in ``dof_names`` order (they equal the DoF names)."""
-    return list(skeleton.dof_names)
 
 
 def _limit(d: Dof) -> tuple[str, str]:

@@ -25,7 +25,7 @@ class _Names:
         sk = rig.skeleton
         self.rig = rig
         self.dofs = {n: i for i, n in enumerate(sk.dof_names)}
-        self.rotation = [d.kind == "rotation" for d in sk.dofs]
+        self.rotation = sk.rotational
         self.effectors = [e.name for e in sk.effectors]
         self.chains = {e: set(chain_dofs(sk, [e]).tolist()) for e in self.effectors}
 

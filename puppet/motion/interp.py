@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from puppet.errors import MotionError
+
 Easing = Callable[[float], float]
 
 
@@ -72,7 +74,7 @@ def cubic_bezier(x1: float, y1: float, x2: float, y2: float) -> Easing:
     in [0, 1] so that x(s) is monotonic. y1, y2 may overshoot (anticipation and follow-through).
     """
     if not (0.0 <= x1 <= 1.0 and 0.0 <= x2 <= 1.0):
-        raise ValueError("bezier handle x values must lie in [0, 1]")
+        raise MotionError("bezier handle x values must lie in [0, 1]")
 
     def coord(s: float, a: float, b: float) -> float:
         return 3.0 * a * s * (1 - s) ** 2 + 3.0 * b * s * s * (1 - s) + s ** 3
@@ -106,7 +108,7 @@ def easing(name: str, handles: Sequence[float] | None = None) -> Easing:
     """The easing called ``name`` (one of ``EASINGS`` or ``bezier`` with 4 ``handles``)."""
     if name == "bezier":
         if handles is None or len(handles) != 4:
-            raise ValueError("bezier needs handles [x1, y1, x2, y2]")
+            raise MotionError("bezier needs handles [x1, y1, x2, y2]")
         return cubic_bezier(*map(float, handles))
     return EASINGS[name]
 
@@ -179,10 +181,10 @@ class Curve:
         self.scalar = v.ndim == 1
         v = v.reshape(len(t), -1)
         if len(t) < 1 or np.any(np.diff(t) <= 0):
-            raise ValueError("key times must be strictly increasing")
+            raise MotionError("key times must be strictly increasing")
         segs = list(segments) if segments is not None else [Segment()] * (len(t) - 1)
         if len(segs) != len(t) - 1:
-            raise ValueError("need one segment per interval between keys")
+            raise MotionError("need one segment per interval between keys")
         self.t, self.v, self.segments = t, v, segs
         self._ease = [easing(s.method, s.handles) if s.method not in SPLINES else None for s in segs]
         periodic = periodic and len(t) > 2 and bool(np.allclose(v[0], v[-1]))

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from puppet.errors import ConfigError
 from puppet.rig.model import Rig
 
 
@@ -33,7 +34,8 @@ def record(live: Any, rig: Rig, duration: float, rate: float = 50.0, *,
     """Torque off, then read present positions at ``rate`` [Hz] for ``duration`` [s] (Ctrl-C stops early
     and keeps what was sampled). ``on_sample(t, positions)`` runs after each sample. Torque stays off."""
     if not rate > 0 or not duration >= 0:
-        raise ValueError("rate must be > 0 and duration >= 0")
+        raise ConfigError("record", "rate/duration", f"rate must be > 0 Hz and duration >= 0 s, got rate "
+                          f"{rate:g}, duration {duration:g}")
     dofs = [d for d in rig.skeleton.dof_names if d in rig.servos]
     rec = Recording(dofs, float(rate))
     live.torque(False)

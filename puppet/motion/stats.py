@@ -16,7 +16,6 @@ from puppet.motion.timeline import Timeline
 from puppet.rig.model import Rig
 
 
-
 @dataclass
 class RunStats:
     """Summary of one run (see the module docstring for units)."""

@@ -430,6 +430,9 @@ def make_clip(joints: list[tuple[str, str | None, tuple[float, float, float], tu
             raise BvhError(name, jname, f"parent {parent!r} must come before its child", seen)
         if jname in seen:
             raise BvhError(name, jname, "duplicate joint name")
+        bad = [c for c in channels if c.lower() not in _CHANNEL_LOOKUP]
+        if bad:
+            raise BvhError(name, jname, f"unknown channel {bad[0]!r}", CHANNELS)
         canon = tuple(_CHANNEL_LOOKUP[c.lower()] for c in channels)
         built.append(BvhJoint(jname, parent, np.asarray(offset, float), canon, first,
                               None if end is None else np.asarray(end, float)))

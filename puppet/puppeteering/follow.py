@@ -139,8 +139,8 @@ class Follower:
         self.leader, self.follower, self.fmap = leader, follower, fmap
         if hold is None:
             rest = follower.rig.rest()
-            names = follower.rig.skeleton.dof_names
-            hold = {d: float(rest[names.index(d)]) for d in follower.rig.servos}
+            sk = follower.rig.skeleton
+            hold = {d: float(rest[sk.index(d)]) for d in follower.rig.servos}
         self.hold = {d: float(v) for d, v in hold.items() if d in follower.rig.servos}
         self.limp_leader = limp_leader
         self._last_leader: dict[str, float] = {}
@@ -156,7 +156,7 @@ class Follower:
         wanted = self.fmap.leader_dofs
         if any(d not in pos for d in wanted):
             self.leader_misses += 1
-            if not self._last_leader and any(d not in pos for d in wanted):
+            if not self._last_leader:
                 missing = [d for d in wanted if d not in pos]
                 raise BusError(f"leader rig {self.leader.rig.name!r}: no position from {', '.join(missing)}")
         self._last_leader.update({d: pos[d] for d in wanted if d in pos})
@@ -246,7 +246,7 @@ def demo_path(rig: Any, dofs: list[str], start: Mapping[str, float], amplitude: 
     range and swings there by ``amplitude`` of its half-range (capped at 60 deg), phase-shifted per
     DoF, fading in over ``ramp`` [s]; within the leader's limits."""
     sk = rig.skeleton
-    idx = [sk.dof_names.index(d) for d in dofs]
+    idx = [sk.index(d) for d in dofs]
     lo, hi = sk.lower[idx], sk.upper[idx]
     half = np.minimum((hi - lo) / 2.0, math.pi)
     amp = np.minimum(amplitude * half, math.radians(60.0))

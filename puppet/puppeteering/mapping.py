@@ -38,10 +38,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from puppet.errors import ConfigError
+from puppet.kinematics import Dof, Joint, Skeleton
 from puppet.puppeteering.rotations import signed_permutation
+from puppet.rig.yaml_io import load_yaml
 
 
 class MapError(ConfigError):
@@ -51,48 +52,28 @@ class MapError(ConfigError):
 # ------------------------------------------------------------------------------------ skeleton access
 
 
-def skeleton_dofs(skeleton: Any) -> dict[str, Any]:
+def skeleton_dofs(skeleton: Skeleton) -> dict[str, Dof]:
     """DoF name -> ``Dof`` (kind, axis, limits) of a ``Skeleton``, in ``dof_names`` order."""
-    dofs = getattr(skeleton, "dofs", None)
-    if dofs is None:
-        dofs = [d for j in skeleton_joints(skeleton).values() for d in j.dofs]
-    if isinstance(dofs, Mapping):
-        dofs = list(dofs.values())
-    by_name = {d.name: d for d in dofs}
-    return {n: by_name[n] for n in skeleton.dof_names}
+    return {d.name: d for d in skeleton.dofs}
 
 
-def skeleton_joints(skeleton: Any) -> dict[str, Any]:
+def skeleton_joints(skeleton: Skeleton) -> dict[str, Joint]:
     """Joint name -> ``Joint`` of a ``Skeleton`` in depth-first order."""
-    joints = skeleton.joints
-    if isinstance(joints, Mapping):
-        return dict(joints)
-    return {j.name: j for j in joints}
+    return {j.name: j for j in skeleton.joints}
 
 
-def rotation_mask(skeleton: Any) -> np.ndarray:
-    """Bool per DoF (``dof_names`` order): True for rotation DoFs [rad], False for translations [m]."""
-    return np.array([_is_rotation(d) for d in skeleton_dofs(skeleton).values()], dtype=bool)
-
-
-def _is_rotation(dof: Any) -> bool:
-    return getattr(dof, "kind", "rotation") == "rotation"
+def _is_rotation(dof: Dof) -> bool:
+    return dof.kind == "rotation"
 
 
 # --------------------------------------------------------------------------------------- YAML helpers
 
 
 def read_yaml(path: str | Path, top: str) -> dict[str, Any]:
-    """Load ``path`` and return the mapping under key ``top``; ``MapError`` otherwise."""
+    """Load ``path`` (duplicate keys and syntax errors name the line) and return the mapping under key
+    ``top``; ``MapError`` otherwise."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise MapError(str(path), "", f"cannot read: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise MapError(str(path), "", f"not valid YAML: {getattr(exc, 'problem', exc)}",
-                       line=None if mark is None else mark.line + 1) from None
+    data = load_yaml(path, MapError)
     if not isinstance(data, dict) or top not in data:
         raise MapError(str(path), top, "missing: the file must hold a mapping with this top-level key",
                        list(data) if isinstance(data, dict) else None)

@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 
 from puppet.errors import ConfigError, PuppetError
-from puppet.puppeteering.mapping import rotation_mask
 
 PREFIX = "/puppet/"
 
@@ -84,13 +83,14 @@ class OscCommands:
                  solve: Callable[..., Any] | None = None, on_error: Callable[[str], None] | None = None,
                  **ik_options: Any) -> None:
         self.rig = rig
-        self._names = list(rig.skeleton.dof_names)
-        self._rotation = rotation_mask(rig.skeleton)
+        self._index = {d: i for i, d in enumerate(rig.skeleton.dof_names)}
+        self._servo_index = [(d, self._index[d]) for d in rig.servos]
+        self._rotation = rig.skeleton.rotational
         self._q = np.asarray(rig.rest(), float).copy()
         if start:
             for d, v in start.items():
-                if d in self._names:
-                    self._q[self._names.index(d)] = float(v)
+                if d in self._index:
+                    self._q[self._index[d]] = float(v)
         self._lock = threading.Lock()
         self._effectors: dict[str, np.ndarray] = {}
         self._solve = solve
@@ -105,14 +105,14 @@ class OscCommands:
     def targets(self) -> dict[str, float]:
         """Current targets of the servo-driven DoFs [rad or m]."""
         with self._lock:
-            return {d: float(self._q[self._names.index(d)]) for d in self.rig.servos}
+            return {d: float(self._q[i]) for d, i in self._servo_index}
 
     def hold(self, goals: Mapping[str, float]) -> None:
         """Make ``goals`` (e.g. the goals last sent) the targets: the puppet stops where it is."""
         with self._lock:
             for d, v in goals.items():
-                if d in self._names:
-                    self._q[self._names.index(d)] = float(v)
+                if d in self._index:
+                    self._q[self._index[d]] = float(v)
             self._effectors.clear()
 
     # -- messages ------------------------------------------------------------------------------------
@@ -155,7 +155,7 @@ class OscCommands:
         if name not in self.rig.servos:
             raise _Bad(f"unknown joint {name!r} (valid choices: {', '.join(self.rig.servos)})")
         (value,) = _numbers(args, 1, "one value in degrees")
-        i = self._names.index(name)
+        i = self._index[name]
         with self._lock:
             self._q[i] = math.radians(value) if self._rotation[i] else value
             self._effectors.clear()

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from puppet.errors import ConfigError
 from puppet.puppeteering.bvh import BvhClip
 from puppet.puppeteering.mapping import (DofTweak, JointLink, MapError, MocapMap, skeleton_joints)
 from puppet.puppeteering.rotations import axis_rotations, split_rotation
@@ -85,10 +86,6 @@ def _neutral_world_rotations(skeleton: Any) -> dict[str, np.ndarray]:
         parent = np.eye(3) if j.parent is None else out[j.parent]
         out[name] = parent @ np.asarray(j.rotation, float)
     return out
-
-
-def _rig_parent(skeleton: Any, name: str) -> str | None:
-    return skeleton_joints(skeleton)[name].parent
 
 
 def _split_rotation(m: np.ndarray, axes: Sequence[np.ndarray], where: str, file: str) -> np.ndarray:
@@ -183,7 +180,7 @@ def _check_links(clip: BvhClip, mmap: MocapMap, skeleton: Any) -> None:
             if ch not in bj.rotation_channels:
                 raise MapError(mmap.file, f"{key}.reference.{ch}", "not a rotation channel of "
                                f"{link.bvh!r}", bj.rotation_channels)
-        own = [d.name for d in joints[link.rig].dofs if getattr(d, "kind", "rotation") == "rotation"]
+        own = [d.name for d in joints[link.rig].dofs if d.kind == "rotation"]
         if not own and joints[link.rig].dofs:
             raise MapError(mmap.file, key, "the rig joint has no rotation DoF to drive (only a fixed "
                            "joint may be mapped without DoFs, as the anchor of its descendants)")
@@ -216,9 +213,9 @@ def retarget_angles(clip: BvhClip, mmap: MocapMap, skeleton: Any,
     driven = {link.rig: link for link in mmap.joints}
     for link in mmap.joints:
         key = f"mocap.joints.{link.rig}"
-        anc = _rig_parent(skeleton, link.rig)
+        anc = joints[link.rig].parent
         while anc is not None and anc not in driven:
-            anc = _rig_parent(skeleton, anc)
+            anc = joints[anc].parent
         bvh_anc = driven[anc].bvh if anc is not None else None
         path = clip.path_to_root(link.bvh)  # b ... root
         if bvh_anc is not None:
@@ -235,7 +232,7 @@ def retarget_angles(clip: BvhClip, mmap: MocapMap, skeleton: Any,
         if bvh_anc is not None:
             for name in reversed(clip.path_to_root(bvh_anc)):
                 w_c = w_c @ r_ref[name]
-        rot = [d for d in joints[link.rig].dofs if getattr(d, "kind", "rotation") == "rotation"]
+        rot = [d for d in joints[link.rig].dofs if d.kind == "rotation"]
         if not rot:  # a fixed joint: only the reference frame of its descendants
             continue
         b = link.axes if link.axes is not None else w_rig[link.rig].T @ mmap.world_axes @ w_c
@@ -271,9 +268,7 @@ def _rig_tree(skeleton: Any) -> tuple[dict[str, str | None], dict[str, float]]:
     lengths: dict[str, float] = {}
     for name, j in skeleton_joints(skeleton).items():
         parents[name], lengths[name] = j.parent, float(np.linalg.norm(j.offset))
-    effectors = getattr(skeleton, "effectors", {}) or {}
-    items = effectors.values() if isinstance(effectors, Mapping) else effectors
-    for e in items:
+    for e in skeleton.effectors:
         parents[e.name], lengths[e.name] = e.joint, float(np.linalg.norm(e.offset))
     return parents, lengths
 
@@ -395,7 +390,7 @@ def retarget_ik(clip: BvhClip, mmap: MocapMap, skeleton: Any, solve: IKSolver,
 def resample(traj: Trajectory, rate: float) -> Trajectory:
     """Linear resampling at ``rate`` [Hz] from 0 to the last sample time (inclusive when it falls on it)."""
     if not (np.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate must be a positive number of Hz, got {rate!r}")
+        raise ConfigError("resample", "rate", f"must be a positive number of Hz, got {rate!r}")
     n = int(np.floor(traj.duration * rate + 1e-9)) + 1
     times = np.arange(n) / rate
     q = np.empty((n, traj.q.shape[1]))

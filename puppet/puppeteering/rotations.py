@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from puppet.errors import MotionError
+
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 
@@ -73,7 +75,7 @@ def signed_permutation(spec: list[str] | tuple[str, ...]) -> np.ndarray:
     ``ValueError`` if ``spec`` is not a signed permutation of x, y, z.
     """
     if len(spec) != 3:
-        raise ValueError("an axis remap lists exactly 3 axes")
+        raise MotionError("an axis remap lists exactly 3 axes")
     p = np.zeros((3, 3))
     used = set()
     for i, item in enumerate(spec):
@@ -81,11 +83,11 @@ def signed_permutation(spec: list[str] | tuple[str, ...]) -> np.ndarray:
         sign = -1.0 if text.startswith("-") else 1.0
         name = text.lstrip("+-")
         if name not in _AXIS_INDEX or name in used:
-            raise ValueError(f"axis remap {list(spec)!r} is not a signed permutation of x, y, z")
+            raise MotionError(f"axis remap {list(spec)!r} is not a signed permutation of x, y, z")
         used.add(name)
         p[i, _AXIS_INDEX[name]] = sign
     if abs(abs(np.linalg.det(p)) - 1.0) > 1e-9:  # pragma: no cover - guarded by the checks above
-        raise ValueError("axis remap is singular")
+        raise MotionError("axis remap is singular")
     return p
 
 
@@ -101,16 +103,16 @@ def split_rotation(r: np.ndarray, axes: list[np.ndarray] | tuple[np.ndarray, ...
     if len(units) == 1:
         return twist_angle(r, units[0])[..., None]
     if len(units) not in (2, 3):
-        raise ValueError(f"can split a rotation into 1, 2 or 3 axes, not {len(units)}")
+        raise MotionError(f"can split a rotation into 1, 2 or 3 axes, not {len(units)}")
     a1, a2 = units[0], units[1]
     if abs(float(a1 @ a2)) > 1e-6:
-        raise ValueError("the first two axes must be orthogonal")
+        raise MotionError("the first two axes must be orthogonal")
     a3 = np.cross(a1, a2)
     sign3 = 1.0
     if len(units) == 3:
         dot = float(units[2] @ a3)
         if abs(abs(dot) - 1.0) > 1e-6:
-            raise ValueError("the three axes must be mutually orthogonal")
+            raise MotionError("the three axes must be mutually orthogonal")
         sign3 = float(np.sign(dot))
     basis = np.stack([a1, a2, a3], axis=1)
     angles = decompose_xyz(basis.T @ r @ basis)

@@ -53,7 +53,7 @@ def trajectory_script(traj: Trajectory, rotation: np.ndarray, *, name: str, rate
         rate: control rate of the script [Hz].
         rig: path of the rig, as the script should name it (relative to the script file), or ``None``.
         dofs: the DoFs to write (default: every column).
-        tolerance: thinning tolerance [rad] (metres use ``tolerance`` / 1 rad * 1 mm).
+        tolerance: thinning tolerance [rad]; translation DoFs use 1 mm per degree of it.
         description: free text.
     """
     cols = [traj.dof_names.index(d) for d in (dofs or traj.dof_names)]
@@ -64,7 +64,8 @@ def trajectory_script(traj: Trajectory, rotation: np.ndarray, *, name: str, rate
     keep = thin_keyframes(traj.times, human / tol_human, 1.0)
     names = [traj.dof_names[c] for c in cols]
     keys = [{"at": round(float(traj.times[i]), 6),
-             "joints": {n: round(float(v), 4) for n, v in zip(names, human[i])}} for i in keep]
+             "joints": {n: round(float(v), 4 if r else 6) for n, v, r in zip(names, human[i], rot)}}
+            for i in keep]
     script: dict[str, Any] = {"name": name}
     if rig is not None:
         script["rig"] = rig

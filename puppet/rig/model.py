@@ -1,7 +1,7 @@
 """The rig model: skeleton + buses + servo mapping + poses + safety settings (frozen, SI units)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +10,14 @@ from puppet.errors import UnknownNameError
 from puppet.kinematics.skeleton import Skeleton
 from puppet.servos.models import ServoModel
 from puppet.servos.units import JointMapping
+
+
+def pose_vector(skeleton: Skeleton, pose: dict[str, float]) -> np.ndarray:
+    """A partial pose (DoF name -> value [rad or m]) as a full q, the other DoFs neutral."""
+    q = skeleton.neutral()
+    for dof, value in pose.items():
+        q[skeleton.index(dof)] = value
+    return q
 
 
 @dataclass(frozen=True)
@@ -98,17 +106,12 @@ class Rig:
     poses: dict[str, dict[str, float]]
     rest_pose: str | None
     safety: SafetySpec
-    extra: dict = field(default_factory=dict)
 
     def pose(self, name: str) -> np.ndarray:
         """The named pose as a full state vector q (order ``skeleton.dof_names``) [rad or m]."""
         if name not in self.poses:
             raise UnknownNameError("pose", name, self.poses)
-        q = self.skeleton.neutral()
-        index = {n: i for i, n in enumerate(self.skeleton.dof_names)}
-        for dof, value in self.poses[name].items():
-            q[index[dof]] = value
-        return q
+        return pose_vector(self.skeleton, self.poses[name])
 
     def rest(self) -> np.ndarray:
         """The rest pose q [rad or m] (neutral if the rig names none)."""

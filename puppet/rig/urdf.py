@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from puppet.errors import RigError
+from puppet.errors import KinematicsError, RigError
 from puppet.kinematics.model import Dof, Effector, Joint
 from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import rpy_to_matrix
 from puppet.rig.model import Rig, SafetySpec
-from puppet.rig.yaml_rig import DEFAULT_DOFS, DEFAULT_SAFETY
+from puppet.rig.yaml_rig import DEFAULT_DOFS, DEFAULT_SAFETY, _unit
 
 URDF_TYPES = ["revolute", "continuous", "prismatic", "fixed", "floating"]
 
@@ -32,6 +32,17 @@ def _floats(el: ET.Element | None, attr: str, default: str, path: Path, key: str
     return np.array(values)
 
 
+def _number(el: ET.Element, attr: str, default: str, path: Path, key: str) -> float:
+    text = el.get(attr, default)
+    try:
+        value = float(text)
+    except ValueError:
+        raise RigError(str(path), key, f"expected a number, got {text!r}") from None
+    if not np.isfinite(value):
+        raise RigError(str(path), key, f"expected a finite number, got {text!r}")
+    return value
+
+
 def load_urdf_rig(path: Path) -> Rig:
     """Load a URDF file as a ``Rig`` (no servos); see the module docstring for the mapping."""
     try:
@@ -43,12 +54,18 @@ def load_urdf_rig(path: Path) -> Rig:
     links = [link.get("name") for link in root.findall("link")]
     if not links:
         raise RigError(str(path), "robot", "no <link> elements")
+    if not all(links):
+        raise RigError(str(path), "link", "a <link> needs a name attribute")
     child_of: dict[str, str] = {}
     joints: list[Joint] = []
     vmax: dict[str, float] = {}
     for el in root.findall("joint"):
         name = el.get("name")
         key = f"joint[{name}]"
+        if not name:
+            raise RigError(str(path), "joint", "a <joint> needs a name attribute")
+        if any(j.name == name for j in joints):
+            raise RigError(str(path), key, "duplicate joint name")
         jtype = el.get("type")
         if jtype not in URDF_TYPES:
             raise RigError(str(path), f"{key}.type", f"unsupported joint type {jtype!r}", URDF_TYPES)
@@ -76,12 +93,14 @@ def load_urdf_rig(path: Path) -> Rig:
             if jtype != "continuous":
                 if limit is None:
                     raise RigError(str(path), f"{key}.limit", f"a {jtype} joint needs <limit lower upper>")
-                lo = float(limit.get("lower", "0"))
-                hi = float(limit.get("upper", "0"))
+                lo = _number(limit, "lower", "0", path, f"{key}.limit.lower")
+                hi = _number(limit, "upper", "0", path, f"{key}.limit.upper")
                 if lo > hi:
                     raise RigError(str(path), f"{key}.limit", f"lower {lo} > upper {hi}")
-            if limit is not None and limit.get("velocity") and float(limit.get("velocity")) > 0:
-                vmax[name] = float(limit.get("velocity"))
+            if limit is not None and limit.get("velocity"):
+                velocity = _number(limit, "velocity", "0", path, f"{key}.limit.velocity")
+                if velocity > 0:
+                    vmax[name] = velocity
             kind = "translation" if jtype == "prismatic" else "rotation"
             dofs = (Dof(name=name, kind=kind, axis=axis / norm, lower=lo, upper=hi),)
             ptype = "prismatic" if jtype == "prismatic" else "revolute"
@@ -111,13 +130,14 @@ def load_urdf_rig(path: Path) -> Rig:
         if link in joint_names:
             raise RigError(str(path), f"link[{link}]", "link name equals the name of another joint")
         effectors.append(Effector(name=link, joint=child_of[link]))
-    skeleton = Skeleton(tree, effectors)
+    try:
+        skeleton = Skeleton(tree, effectors)
+    except KinematicsError as exc:
+        raise RigError(str(path), "robot", str(exc)) from None
     kinds = {d.name: d.kind for d in skeleton.dofs}
     safety = SafetySpec(
-        max_velocity={n: vmax.get(n, np.radians(DEFAULT_SAFETY[k][0]) if k == "rotation" else DEFAULT_SAFETY[k][0])
-                      for n, k in kinds.items()},
-        max_acceleration={n: np.radians(DEFAULT_SAFETY[k][1]) if k == "rotation" else DEFAULT_SAFETY[k][1]
-                          for n, k in kinds.items()},
+        max_velocity={n: vmax.get(n, DEFAULT_SAFETY[k][0] * _unit(k)) for n, k in kinds.items()},
+        max_acceleration={n: DEFAULT_SAFETY[k][1] * _unit(k) for n, k in kinds.items()},
     )
     return Rig(name=root.get("name", path.stem), path=path, skeleton=skeleton, buses={}, servos={}, poses={},
                rest_pose=None, safety=safety)

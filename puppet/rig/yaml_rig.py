@@ -12,7 +12,7 @@ from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import quat_to_matrix, rpy_to_matrix
 from puppet.rig.fields import Fields
 from puppet.rig.yaml_io import LineDict, line_of
-from puppet.rig.model import BusSpec, Rig, SafetySpec, ServoSpec
+from puppet.rig.model import BusSpec, Rig, SafetySpec, ServoSpec, pose_vector
 from puppet.servos.models import MODELS, ServoModel
 from puppet.servos.units import JointMapping
 
@@ -85,7 +85,7 @@ def build_rig(doc: Any, path: Path, calibration: dict[str, dict] | None = None) 
         raise f.fail("ik.rest_pose", f"unknown pose {rest_pose!r}", poses, container=ik, item="rest_pose")
     safety = _safety(f, doc.get("safety"), kinds, dof_docs, poses, doc)
     if rest_pose is not None:
-        rest = _pose_vector(skeleton, poses[rest_pose])
+        rest = pose_vector(skeleton, poses[rest_pose])
         skeleton = Skeleton(joints, effectors, rest=rest)
     name = doc.get("name", path.stem)
     return Rig(name=str(name), path=path, skeleton=skeleton, buses=buses, servos=servos, poses=poses,
@@ -96,9 +96,8 @@ def _urdf_skeleton(f: Fields, doc: dict, path: Path) -> tuple[list[Joint], list[
     """The joints and link effectors of the URDF a YAML rig names, with its ``servos``/``limits`` sections."""
     from puppet.rig.urdf import load_urdf_rig
 
-    for key in ("joints",):
-        if key in doc:
-            raise f.fail(key, "give either `joints` or `urdf`, not both", container=doc, item=key)
+    if "joints" in doc:
+        raise f.fail("joints", "give either `joints` or `urdf`, not both", container=doc, item="joints")
     urdf_path = path.parent / f.string(doc["urdf"], "urdf", doc, "urdf")
     if not urdf_path.is_file():
         raise f.fail("urdf", f"no such file {str(urdf_path)!r}", container=doc, item="urdf")
@@ -124,14 +123,6 @@ def _urdf_skeleton(f: Fields, doc: dict, path: Path) -> tuple[list[Joint], list[
         joints.append(Joint(name=j.name, parent=j.parent, type=j.type, offset=j.offset, rotation=j.rotation,
                             dofs=tuple(dofs)))
     return joints, list(base.effectors), extras
-
-
-def _pose_vector(skeleton: Skeleton, pose: dict[str, float]) -> np.ndarray:
-    q = skeleton.neutral()
-    for i, n in enumerate(skeleton.dof_names):
-        if n in pose:
-            q[i] = pose[n]
-    return q
 
 
 def _buses(f: Fields, doc: Any) -> dict[str, BusSpec]:
@@ -365,6 +356,7 @@ def _servos(f: Fields, joints: list[Joint], dof_docs: dict, buses: dict[str, Bus
         if direction not in (1, -1) or isinstance(direction, bool):
             raise f.fail(f"{key}.direction", f"must be +1 or -1, got {direction!r}", [1, -1], container=s,
                          item="direction")
+        direction = int(direction)
         ratio = f.number(s.get("ratio", 1.0), f"{key}.ratio", s, "ratio")
         if ratio <= 0:
             raise f.fail(f"{key}.ratio", f"must be > 0, got {ratio:g} (use direction for the sense)",
@@ -458,17 +450,11 @@ def _safety(f: Fields, doc: Any, kinds: dict[str, str], dof_docs: dict, poses: d
         unit = _unit(kind)
         default_v, default_a = DEFAULT_SAFETY[kind]
         spec, dkey = dof_docs[dof_name]["spec"], dof_docs[dof_name]["key"]
-        v = spec.get("max_velocity", doc.get("max_velocity", default_v))
-        a = spec.get("max_acceleration", doc.get("max_acceleration", default_a))
-        where = spec if "max_velocity" in spec else doc
-        vmax[dof_name] = f.number(v, f"{dkey}.max_velocity" if where is spec else "safety.max_velocity",
-                                  where, "max_velocity") * unit
-        where = spec if "max_acceleration" in spec else doc
-        amax[dof_name] = f.number(a, f"{dkey}.max_acceleration" if where is spec else "safety.max_acceleration",
-                                  where, "max_acceleration") * unit
-        for value, what in ((vmax[dof_name], "max_velocity"), (amax[dof_name], "max_acceleration")):
-            if value <= 0:
-                raise f.fail(f"{dkey}.{what}", "must be > 0", container=spec)
+        for what, default, out in (("max_velocity", default_v, vmax), ("max_acceleration", default_a, amax)):
+            where, wkey = (spec, f"{dkey}.{what}") if what in spec else (doc, f"safety.{what}")
+            out[dof_name] = f.number(where.get(what, default), wkey, where, what) * unit
+            if out[dof_name] <= 0:
+                raise f.fail(wkey, "must be > 0", container=where, item=what)
     startup = f.number(doc.get("startup_duration", 1.0), "safety.startup_duration", doc, "startup_duration",
                        minimum=0.0)
     on_exit = f.mapping(doc.get("on_exit"), "safety.on_exit", ["pose", "torque"], container=doc, item="on_exit")

@@ -125,3 +125,14 @@ def test_a_lasting_alarm_is_recovered_once_not_fought_every_frame(fs, mixed2):
         assert stats.recovered == {"pitch": 1} and stats.alarms["pitch"] == "overheating"
         assert len(torque_on) <= 2 and not sim.servo(1).torque_enabled
         assert stats.torque_lost["pitch"] >= 90
+
+
+def test_stream_on_frame_reports_the_withheld_goals(fs, odd):
+    """``stream``'s per-frame report names the DoFs whose goal was withheld, as ``command``'s does."""
+    with puppet.connect(odd, virtual_time=True) as live:
+        live.move_to({"tilt": 0.2}, 0.3)
+        _brownout_with_sag(live, "tilt", 400)
+        reports = []
+        live.stream(lambda t: None if t > 0.2 else {"tilt": 0.2}, rate=50,
+                    on_frame=lambda report, positions: reports.append(report))
+        assert reports and all(r.torque_lost == {"tilt"} for r in reports)

@@ -176,3 +176,20 @@ def test_sts_and_scs_buses_coexist_in_one_process(make_sim):
             assert scs.servo(1).read("goal_position") == 700
     if before is not None:
         assert scservo_sdk.scservo_def.SCS_END == before
+
+
+@pytest.mark.parametrize("model,driver,protocol,tx", [
+    # Sync Write of Goal Position to IDs 1, 2, 5 + Sync Read instruction, counted by hand from the frames:
+    # P2.0: FF FF FD 00 FE LEN2 INST ADDR2 SIZE2 [ID D4]x3 CRC2 = 14 + 15; FF FF FD 00 FE LEN2 INST ADDR2
+    # SIZE2 ID x3 CRC2 = 14 + 3.  STS: FF FF FE LEN INST ADDR SIZE [ID D2]x3 CHK = 8 + 9; sync read 8 + 3.
+    ("XM430-W350", "dynamixel", 2, (29, 17)), ("STS3215", "feetech", "sts", (17, 11)),
+])
+def test_counted_bytes_match_hand_counted_frames(make_sim, model, driver, protocol, tx):
+    sim = make_sim([(model, i) for i in IDS])
+    with _open(sim, driver, protocol, model) as bus:
+        before = bus.counters.bytes_tx
+        bus.sync_write("goal_position", {i: 2048 for i in IDS})
+        assert bus.counters.bytes_tx - before == tx[0]
+        before = bus.counters.bytes_tx
+        assert set(bus.sync_read("present_position", fast=False).values) == set(IDS)
+        assert bus.counters.bytes_tx - before == tx[1]

@@ -21,3 +21,18 @@ def test_latency_timer_path_only_for_usb_serial_devices(tmp_path):
     assert latency_timer_path("socket://localhost:4000") is None
     assert latency_timer_path("/dev/pts/3") is None
     assert latency_warning("sim://bus-1") is None
+
+
+def test_an_unsupported_baud_is_its_own_init_error_listing_the_valid_rates():
+    import pytest
+
+    from puppet.bus import open_bus
+    from puppet.bus.port import UnsupportedBaudError
+    from puppet.errors import BusInitError
+
+    with pytest.raises(UnsupportedBaudError, match=r"baud 12345 is not supported .*valid choices: .*1000000"):
+        open_bus("dynamixel", 2, "/dev/nonexistent-puppet-port", 12345)
+    assert issubclass(UnsupportedBaudError, BusInitError)
+    with pytest.raises(BusInitError) as info:     # a missing port is not mistaken for a bad baud
+        open_bus("dynamixel", 2, "/dev/nonexistent-puppet-port", 1000000)
+    assert not isinstance(info.value, UnsupportedBaudError)

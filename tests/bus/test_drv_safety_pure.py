@@ -151,3 +151,11 @@ def test_a_goal_never_runs_into_a_limit_faster_than_it_can_stop():
     assert max(g) <= lim["a"].upper + 1e-12
     assert max(map(abs, acc)) <= 8.0 * 1.0001
     assert g[-1] == pytest.approx(lim["a"].upper)
+
+
+def test_a_bool_target_is_refused_not_taken_as_one_radian():
+    s = SafetyLayer(limits())
+    s.start({"a": 0.0, "b": 0.0, "c": 0.0})
+    with pytest.raises(SafetyError, match="'a'.*bool"):
+        s.step({"a": True}, 0.0)
+    assert s.step({"a": 1}, 0.01).goals["a"] == pytest.approx(0.0)   # an int is a number (ramp: no jump)

@@ -123,7 +123,7 @@ def test_depth_first_order_independent_of_input_order() -> None:
 
 @pytest.mark.parametrize("make", [panda_arm, six_dof_arm])
 def test_against_pinocchio_on_arms(make) -> None:
-    pin = pytest.importorskip("pinocchio")
+    import pinocchio as pin  # in the test extra: the reference must not skip silently
     from puppet.kinematics.urdf_export import skeleton_to_urdf
     sk = make()
     model = pin.buildModelFromXML(skeleton_to_urdf(sk))

@@ -36,7 +36,7 @@ def test_continuous_and_limits() -> None:
 
 @pytest.mark.parametrize("seed", range(8))
 def test_fk_matches_pinocchio_on_random_rigs(seed: int) -> None:
-    pin = pytest.importorskip("pinocchio")
+    import pinocchio as pin  # the test extra installs it (pin): the reference must not skip silently
     # every joint type except free/planar roots would do; pinocchio gets them as chains of 1-DoF joints
     sk = random_skeleton(seed, n_joints=7, limits=True)
     model = pin.buildModelFromXML(skeleton_to_urdf(sk))
@@ -59,10 +59,8 @@ def test_fk_matches_pinocchio_on_random_rigs(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_round_trip_through_the_rig_loader(tmp_path, seed: int) -> None:
-    try:
-        from puppet.rig.loader import load_rig
-    except ImportError:
-        pytest.skip("rig loader not available")
+    from puppet.rig.loader import load_rig
+
     sk = random_skeleton(seed, n_joints=6, types=("revolute", "prismatic", "fixed", "ball", "universal"))
     path = tmp_path / "export.urdf"
     path.write_text(skeleton_to_urdf(sk, "export"))

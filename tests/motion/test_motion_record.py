@@ -46,3 +46,14 @@ def test_replay_reproduces_the_recording_within_a_tick(tmp_path, marionette) -> 
         goals = np.array([rig.servos[dof].mapping.to_ticks(v) for v in log.array("goals")[:, j]])
         assert np.abs(goals - want).max() <= 1, dof                  # goals sent = the samples
         assert np.abs(got[1:] - want[:-1]).max() <= 1, dof            # and the servo got there
+
+
+def test_record_rejects_a_bad_rate_before_touching_torque(marionette) -> None:
+    from puppet.errors import ConfigError
+
+    class NoLive:
+        def torque(self, on: bool) -> None:  # pragma: no cover - must not be reached
+            raise AssertionError("torque was switched")
+
+    with pytest.raises(ConfigError, match="rate must be > 0 Hz"):
+        record(NoLive(), marionette, duration=1.0, rate=0.0)

@@ -176,3 +176,8 @@ def test_make_clip_rejects_rows_out_of_depth_first_order():
             ("c", "a", (0, 1, 0), (), None), ("d", "b", (0, 0, 1), (), None)]
     with pytest.raises(BvhError, match="depth-first"):
         make_clip(rows, np.zeros((1, 0)), 0.1)
+
+
+def test_make_clip_rejects_an_unknown_channel_name():
+    with pytest.raises(BvhError, match="a: unknown channel 'Wrotation'"):
+        make_clip([("a", None, (0, 0, 0), ("Wrotation",), None)], np.zeros((1, 1)), 0.1)

@@ -288,3 +288,20 @@ def test_angle_retargeting_of_1000_frames_is_fast(rig):
     t0 = time.perf_counter()
     retarget_clip(clip, mmap, rig, rate=50.0)
     assert time.perf_counter() - t0 < 5.0
+
+
+def test_map_file_with_a_duplicate_key_is_refused_at_its_line(tmp_path):
+    path = tmp_path / "dup.yaml"
+    path.write_text("mocap:\n  joints:\n    waist: Chest\n    waist: Spine\n")
+    with pytest.raises(MapError, match=r"dup\.yaml:4: waist: duplicate key \(first defined on line 3\)"):
+        load_mocap_map(path)
+    with pytest.raises(MapError, match="YAML syntax error"):
+        path.write_text("mocap: [\n")
+        load_mocap_map(path)
+
+
+def test_resample_rejects_a_bad_rate_with_a_puppet_error():
+    from puppet.errors import ConfigError
+    traj = Trajectory(("a",), np.array([0.0, 1.0]), np.zeros((2, 1)))
+    with pytest.raises(ConfigError, match="rate: must be a positive number of Hz"):
+        resample(traj, 0.0)

@@ -109,6 +109,10 @@ CASES = [
      "safety.on_exit.pose: unknown value 'sleep' (valid choices: rest)"),
     ("id out of range", lambda d: d["joints"]["a"]["servo"].update(id=253),
      "joints.a.servo.id: must be in 0..252, got 253"),
+    ("zero rig-wide speed limit", lambda d: d.update(safety={"max_velocity": 0}),
+     "safety.max_velocity: must be > 0"),
+    ("negative per-joint acceleration", lambda d: d["joints"]["a"].update(max_acceleration=-1),
+     "joints.a.max_acceleration: must be > 0"),
 ]
 
 
@@ -176,4 +180,15 @@ def test_calibration_file_beside_the_rig_overrides_zero_and_direction(tmp_path):
     (tmp_path / "rig.calibration.yaml").write_text("calibration:\n  b.y: {zero: 2100}\n")
     with pytest.raises(RigError, match=r"rig.calibration.yaml: calibration.b.y: not a servo-driven DoF of the rig "
                                        r"\(valid choices: a, b.x\)"):
+        puppet.load_rig(path)
+
+
+def test_direction_written_as_a_float_is_stored_as_an_int_and_booleans_are_rejected(tmp_path):
+    path = write(tmp_path, mutate(lambda d: d["joints"]["a"]["servo"].update(direction=-1.0)))
+    direction = puppet.load_rig(path).servos["a"].mapping.direction
+    assert direction == -1 and type(direction) is int
+    proc = subprocess.run([sys.executable, "-m", "puppet", "check", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 0 and "dir -1" in proc.stdout, proc.stderr
+    (tmp_path / "rig.calibration.yaml").write_text("calibration:\n  a: {direction: true}\n")
+    with pytest.raises(RigError, match=r"calibration.a.direction: must be \+1 or -1, got True"):
         puppet.load_rig(path)

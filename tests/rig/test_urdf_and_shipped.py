@@ -59,6 +59,24 @@ def test_urdf_errors(tmp_path):
         puppet.load_rig(bad)
 
 
+@pytest.mark.parametrize("joints,match", [
+    ('<joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit lower="x" upper="1"/></joint>',
+     r"joint\[j\].limit.lower: expected a number, got 'x'"),
+    ('<joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit lower="0" upper="nan"/></joint>',
+     r"joint\[j\].limit.upper: expected a finite number, got 'nan'"),
+    ('<joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
+     '<limit lower="0" upper="1" velocity="fast"/></joint>', r"joint\[j\].limit.velocity: expected a number"),
+    ('<joint type="fixed"><parent link="a"/><child link="b"/></joint>', r"joint: a <joint> needs a name"),
+    ('<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint>'
+     '<joint name="j" type="fixed"><parent link="b"/><child link="c"/></joint>', r"joint\[j\]: duplicate joint name"),
+])
+def test_urdf_bad_values_name_the_file_and_key(tmp_path, joints, match):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(f'<robot name="r"><link name="a"/><link name="b"/><link name="c"/>{joints}</robot>')
+    with pytest.raises(RigError, match=f"bad.urdf: {match}"):
+        puppet.load_rig(bad)
+
+
 @pytest.mark.parametrize("path", RIGS, ids=[p.stem for p in RIGS])
 def test_shipped_rig_loads_and_checks(path):
     rig = puppet.load_rig(path)

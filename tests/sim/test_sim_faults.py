@@ -1,6 +1,7 @@
 """Fault injection, seen through the vendor SDKs."""
 from __future__ import annotations
 
+import re
 import time
 
 import dynamixel_sdk as dx
@@ -126,3 +127,17 @@ def test_bad_fault_arguments(make_bus):
         bus.inject("delay")
     with pytest.raises(SimConfigError, match="id"):
         bus.inject("silent")
+    with pytest.raises(SimConfigError, match="to_host, to_servos"):
+        bus.inject("noise", direction="sideways")
+
+
+def test_bad_bus_arguments_raise_sim_config_error():
+    import firmware_sim
+    from firmware_sim import SimConfigError
+    for kwargs, words in [(dict(servos=[("XL430-W250", "x")]), "(model, id)"),
+                          (dict(servos=[("XL430-W250", 1, 5)]), "(model, id)"),
+                          (dict(servos=[("XL430-W250", 1)], baud="fast"), "baud"),
+                          (dict(servos=[("XL430-W250", 1, {"goal_position": "a"})]), "goal_position"),
+                          (dict(servos=[("XL430-W250", 1, {"nope": 1})]), "choose from")]:
+        with pytest.raises(SimConfigError, match=re.escape(words)):
+            firmware_sim.SimBus(**kwargs)

@@ -157,3 +157,22 @@ def test_voltage_and_overheat_status_bits(fbus):
     assert pk.ping(ph, 3)[2] == sc.ERRBIT_OVERHEAT
     bus.clear_faults()
     assert pk.ping(ph, 2)[2] == 0 and pk.ping(ph, 3)[2] == 0
+
+
+@pytest.mark.parametrize("torque", [0, 1])
+def test_reset_clears_the_multi_turn_count(make_bus, vclock, torque):
+    import serial
+    bus = make_bus([("STS3215", 1, {"min_angle_limit": 0, "max_angle_limit": 0})], clock=vclock)
+    s = bus.servo(1)
+    s.write("torque_enable", 1)
+    s.write("goal_position", 6000)                                   # multi-turn mode: past one turn
+    vclock.advance(5.0)
+    assert s.position == 6000
+    s.write("torque_enable", torque)
+    port = serial.serial_for_url(bus.url, baudrate=1_000_000, timeout=0)
+    port.write(codec.p1_packet(1, 0x0A))                              # reset (FTP example FF FF 01 02 0A F2)
+    assert port.read(100) == codec.p1_packet(1, 0)
+    vclock.advance(0.5)
+    assert s.position == 6000 % 4096                                  # stays there, also when torqued
+    assert s.torque_enabled == bool(torque)
+    port.close()

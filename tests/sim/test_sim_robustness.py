@@ -66,3 +66,24 @@ def test_corrupted_valid_packets_never_crash_or_hang(family, picks, flips, timin
     for pos, mask in flips:
         stream[pos % len(stream)] ^= mask
     _check_recovers(family, bytes(stream), timing)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_empty_sync_write_is_ignored(family):
+    """A Sync Write that names no servo (only address and length) is dropped without a reply or crash."""
+    servos, ping, n_ping = FAMILIES[family]
+    bus = firmware_sim.SimBus(servos)
+    try:
+        port = serial.serial_for_url(bus.url, baudrate=1_000_000, timeout=0)
+        if family == "dynamixel2":
+            port.write(codec.p2_packet(0xFE, 0x83, bytes([116, 0, 4, 0])))
+        else:
+            port.write(codec.p1_packet(0xFE, 0x83, bytes([30, 2])))
+        assert port.read(100) == b""
+        assert bus.log_records[-1]["instruction"] == "sync_write"
+        assert bus.log_records[-1]["ids"] == []
+        port.write(ping)
+        assert len(port.read(100)) == n_ping
+        port.close()
+    finally:
+        bus.close()
