@@ -10,11 +10,11 @@ import errno
 import os
 import select
 import termios
-import threading
 import traceback
 import tty
 
 from firmware_sim.bus import SimBus
+from firmware_sim.transport_base import BusServer
 
 _BAUDS = {getattr(termios, f"B{b}"): b for b in (
     4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000,
@@ -22,7 +22,7 @@ _BAUDS = {getattr(termios, f"B{b}"): b for b in (
 _FETCH = 4096
 
 
-class PtyServer:
+class PtyServer(BusServer):
     """A running pty server; ``path`` is the device to open, ``close()`` stops it."""
 
     def __init__(self, bus: SimBus, check_baud: bool = True) -> None:
@@ -38,10 +38,7 @@ class PtyServer:
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
-        self._closed = False
-        self._ep = bus.attach(self._notify, batch=True)
-        self._thread = threading.Thread(target=self._run, name=f"firmware_sim-pty-{self.path}", daemon=True)
-        self._thread.start()
+        self._serve(f"firmware_sim-pty-{self.path}")
 
     def _notify(self) -> None:
         try:
@@ -109,22 +106,9 @@ class PtyServer:
                 except OSError:
                     pending = b""
 
-    def close(self) -> None:
-        """Stop serving and close the pty (idempotent). The bus stays open."""
-        if self._closed:
-            return
-        self._closed = True
-        self._notify()
-        self._thread.join(timeout=2.0)
-        self.bus.detach(self._ep)
+    def _release(self) -> None:
         for fd in (self._master, self._slave, self._wake_r, self._wake_w):
             try:
                 os.close(fd)
             except OSError:
                 pass
-
-    def __enter__(self) -> "PtyServer":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import select
 import socket
-import threading
 import traceback
 
 from firmware_sim.bus import SimBus
+from firmware_sim.transport_base import BusServer
 
 
-class TcpServer:
+class TcpServer(BusServer):
     """A running TCP server; ``address`` is ``(host, port)``, ``url`` the pyserial URL."""
 
     def __init__(self, bus: SimBus, host: str = "127.0.0.1", port: int = 0) -> None:
@@ -25,10 +25,7 @@ class TcpServer:
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
         self._client: socket.socket | None = None
-        self._closed = False
-        self._ep = bus.attach(self._notify, batch=True)
-        self._thread = threading.Thread(target=self._run, name=f"firmware_sim-tcp-{self.address[1]}", daemon=True)
-        self._thread.start()
+        self._serve(f"firmware_sim-tcp-{self.address[1]}")
 
     def _notify(self) -> None:
         try:
@@ -88,23 +85,10 @@ class TcpServer:
                     self._client.close()
                     self._client = None
 
-    def close(self) -> None:
-        """Stop serving (idempotent). The bus stays open."""
-        if self._closed:
-            return
-        self._closed = True
-        self._notify()
-        self._thread.join(timeout=2.0)
-        self.bus.detach(self._ep)
+    def _release(self) -> None:
         for s in (self._client, self._sock, self._wake_r, self._wake_w):
             if s is not None:
                 try:
                     s.close()
                 except OSError:
                     pass
-
-    def __enter__(self) -> "TcpServer":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
