@@ -23,13 +23,13 @@ class VirtualClock:
 def patient_sdk_clients(monkeypatch):
     """The SDKs' fixed 34 ms reply budget (2 x LATENCY_TIMER 16 ms + 2) is tight on a loaded 2-core test
     machine, where a pty served in this same process competes for the GIL with the SDK's busy poll. The
-    firmware is what is under test, not the client's patience: give the clients 2 x 50 + 2 ms. Faults that
-    must time out delay replies by 200 ms or more."""
+    firmware is what is under test, not the client's patience: give the clients 2 x 100 + 2 ms. Faults that
+    must time out delay replies by 500 ms."""
     import dynamixel_sdk.port_handler as dxl_port
     import scservo_sdk.port_handler as scs_port
 
-    monkeypatch.setattr(dxl_port, "LATENCY_TIMER", 50)
-    monkeypatch.setattr(scs_port, "LATENCY_TIMER", 50)
+    monkeypatch.setattr(dxl_port, "LATENCY_TIMER", 100)
+    monkeypatch.setattr(scs_port, "LATENCY_TIMER", 100)
 
 
 @pytest.fixture

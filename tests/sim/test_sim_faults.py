@@ -41,11 +41,11 @@ def test_corrupt_reply_is_rx_corrupt(dxl):
 
 def test_delay_past_the_timeout(dxl):
     bus, ph, pk = dxl
-    bus.inject("delay", id=1, seconds=0.2)
+    bus.inject("delay", id=1, seconds=0.5)                       # past the client's (patient) budget
     t0 = time.monotonic()
     assert pk.read4ByteTxRx(ph, 1, 132)[1] == dx.COMM_RX_TIMEOUT
-    assert time.monotonic() - t0 < 0.2
-    time.sleep(0.25)                                             # the late reply arrives ...
+    assert time.monotonic() - t0 < 0.5
+    time.sleep(0.55)                                             # the late reply arrives ...
     assert ph.getBytesAvailable() == 15
     assert pk.read4ByteTxRx(ph, 1, 132) == (2048, 0, 0)          # ... and is cleared by the SDK
 
