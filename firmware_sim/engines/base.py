@@ -185,6 +185,21 @@ class Engine:
         data = s.mem_read(addr, length)
         return data + bytes(length - len(data))
 
+    def _sync_write_p1(self, txn: Txn, targets, params: bytes, t: float) -> None:
+        """Execute a one-byte-framing Sync Write (Dynamixel 1.0, Feetech): ``ADDR L [ID D1..DL]xN``; a
+        malformed body is ignored, as the firmware does."""
+        if len(params) < 2:
+            return
+        addr, length, body = params[0], params[1], params[2:]
+        if length == 0 or len(body) % (length + 1):
+            return
+        chunks = {body[k]: body[k + 1:k + 1 + length] for k in range(0, len(body), length + 1)}
+        txn.record["ids"] = list(chunks)
+        self._describe(txn, addr, length, chunks)
+        for s in targets:
+            if s.id in chunks:
+                s.protocol_write(addr, chunks[s.id], t)
+
     def _describe(self, txn: Txn, addr: int, length: int, data: dict[int, bytes] | None = None) -> None:
         """Fill the log record's address, length, register name and (decoded) written values."""
         rec = txn.record

@@ -88,7 +88,7 @@ class Dxl1Engine(Engine):
                 slot += self._reply(s, inst, 0)
                 txn.after.append(lambda s=s: s.factory_reset(t))
         elif inst == 0x83 and dev_id == BROADCAST:
-            self._sync_write(txn, targets, params, t)
+            self._sync_write_p1(txn, targets, params, t)
         elif inst == 0x92 and dev_id == BROADCAST:
             self._bulk_read(txn, targets, params)
         else:
@@ -97,20 +97,6 @@ class Dxl1Engine(Engine):
         if slot and dev_id != BROADCAST:
             txn.slots.append(slot)
         return txn
-
-    def _sync_write(self, txn: Txn, targets, params: bytes, t: float) -> None:
-        if len(params) < 2:
-            return
-        addr, length = params[0], params[1]
-        body = params[2:]
-        if length == 0 or len(body) % (length + 1):
-            return
-        chunks = {body[k]: body[k + 1:k + 1 + length] for k in range(0, len(body), length + 1)}
-        txn.record["ids"] = list(chunks)
-        self._describe(txn, addr, length, chunks)
-        for s in targets:
-            if s.id in chunks:
-                s.protocol_write(addr, chunks[s.id], t)
 
     def _bulk_read(self, txn: Txn, targets, params: bytes) -> None:
         if len(params) < 4 or (len(params) - 1) % 3:

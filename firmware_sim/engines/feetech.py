@@ -89,15 +89,8 @@ class FeetechEngine(Engine):
                 if sslot:
                     txn.slots.append(sslot)
             return txn
-        elif inst == 0x83 and bcast and len(params) >= 2:
-            addr, length, body = params[0], params[1], params[2:]
-            if length and len(body) % (length + 1) == 0:
-                chunks = {body[k]: body[k + 1:k + 1 + length] for k in range(0, len(body), length + 1)}
-                txn.record["ids"] = list(chunks)
-                self._describe(txn, addr, length, chunks)
-                for s in targets:
-                    if s.id in chunks:
-                        s.protocol_write(addr, chunks[s.id], t)
+        elif inst == 0x83 and bcast:
+            self._sync_write_p1(txn, targets, params, t)
             return txn
         if slot and not bcast:
             txn.slots.append(slot)
