@@ -1,5 +1,6 @@
 # A small animatronic head on Dynamixel Protocol 2.0: neck pan/tilt (XM430), jaw, eyes pan/tilt and
-# eyelids (XL330). x forward, z up; metres.
+# eyelids (XL330). The eyes pan and tilt together on one linkage (`eyes`); each eye adds a few degrees of
+# its own pan (`left_eye`, `right_eye`) to converge on near points. x forward, z up; metres.
 name: animatronic_head
 buses:
   head: {driver: dynamixel, protocol: 2, baud: 1000000}
@@ -30,6 +31,20 @@ joints:
     dofs:
       - {name: pan,  axis: [0, 0, 1], limits: [-35, 35], servo: {bus: head, id: 4, model: XL330-M288}}
       - {name: tilt, axis: [0, 1, 0], limits: [-25, 25], servo: {bus: head, id: 5, model: XL330-M288}}
+  left_eye:                     # vergence: the left eye's own pan on top of the linkage
+    parent: eyes
+    type: revolute
+    offset: [0, 0.03, 0]
+    axis: [0, 0, 1]
+    limits: [-15, 15]
+    servo: {bus: head, id: 8, model: XL330-M288}
+  right_eye:
+    parent: eyes
+    type: revolute
+    offset: [0, -0.03, 0]
+    axis: [0, 0, 1]
+    limits: [-15, 15]
+    servo: {bus: head, id: 9, model: XL330-M288}
   upper_lid:
     parent: skull
     type: revolute
@@ -58,6 +73,17 @@ poses:
   surprised: {upper_lid: -35, jaw: 20, neck.tilt: -10}
 ik:
   rest_pose: rest
+guiding:                        # look_at / blink / jaw_from_audio defaults (docs/motion.md, "Guiding tracks")
+  gaze:
+    eye: eyes                   # line of sight: x of the eyes' frame, between the two eyes
+    chain:                      # eyes lead (60 % of the angle at rest), the neck follows (40 %, 250 ms lag)
+      - {pan: eyes.pan, tilt: eyes.tilt, weight: 0.6}
+      - {pan: neck.pan, tilt: neck.tilt, weight: 0.4, follow_ms: 250}
+    vergence:
+      - {eye: left_eye, pan: left_eye}
+      - {eye: right_eye, pan: right_eye}
+  blink: {upper_lid: 15, lower_lid: -15}
+  jaw: jaw
 safety:
   max_velocity: 200
   max_acceleration: 1500

@@ -132,11 +132,15 @@ def compile_script(script: Script, rig: Rig) -> Timeline:
     names = _Names(rig)
     tracks: list[Track] = []
     for spec in script.tracks:
-        if spec.steps is not None:
+        if spec.guide is not None:
+            from puppet.motion.guided import compile_guide
+
+            track: Track = compile_guide(spec, spec.guide, names, script.rate)
+        elif spec.steps is not None:
             step_track = StepTrack(spec.name, spec.mode, spec.start, spec.loop, spec.repeat,
                                    [_step(s, names) for s in spec.steps])
             step_track.chains = {e: frozenset(c) for e, c in names.chains.items()}
-            track: Track = step_track
+            track = step_track
         else:
             assert spec.keyframes is not None
             track = _keyframes(spec, spec.keyframes, names)

@@ -7,12 +7,13 @@ Every problem raises :class:`puppet.errors.ScriptError` naming the file, the key
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
 from puppet import limits
 from puppet.errors import ScriptError
+from puppet.motion.guide_specs import GuideSpec, is_guide_track, parse_guide_track
 from puppet.motion.interp import EASINGS, METHODS, Segment
 from puppet.rig.fields import Fields, item_line
 from puppet.rig.yaml_io import load_yaml
@@ -139,6 +140,8 @@ class TrackSpec:
     keyframes: tuple[KeySpec, ...] | None
     where: Where
     ik_lock: tuple[str, ...] = ()
+    guide: GuideSpec | None = None                   # a guiding track (look_at, blink, ...): no steps/keys
+    guide_duration: float | None = None              # its `duration` [s] (None: until the script ends)
 
 
 @dataclass(frozen=True)
@@ -289,8 +292,11 @@ class _Parser:
             other = self._include(t["include"], f"{key}.include", t, "include")
             shift = self.f.number(t.get("start", 0.0), f"{key}.start", t, "start", minimum=0.0)
             prefix = self.f.string(t.get("name", other.name), f"{key}.name", t, "name")
-            return [TrackSpec(f"{prefix}.{o.name}", o.mode, o.start + shift, o.loop, o.repeat, o.steps,
-                              o.keyframes, o.where, o.ik_lock) for o in other.tracks]
+            return [replace(o, name=f"{prefix}.{o.name}", start=o.start + shift) for o in other.tracks]
+        if is_guide_track(t):
+            name, mode, start, duration, guide = parse_guide_track(self, t, key, container, item)
+            return [TrackSpec(name, mode, start, False, 1, None, None, self.where(key, container, item),
+                              guide=guide, guide_duration=duration)]
         self.f.mapping(t, key, TRACK_KEYS)
         where = self.where(key, container, item)
         name = self.f.string(t.get("name", f"track{item}"), f"{key}.name", t, "name")

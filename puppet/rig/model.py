@@ -4,6 +4,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -103,6 +104,7 @@ class Rig:
         poses: pose name -> {DoF name: value [rad or m]} (partial poses allowed: other DoFs neutral).
         rest_pose: the pose IK's null space pulls toward (name), or ``None`` for neutral.
         safety: motion limits and start/exit behaviour.
+        guiding: the ``guiding:`` section (gaze chain, blink, jaw; ``puppet.guiding.rigspec``) or None.
     """
 
     name: str
@@ -113,6 +115,7 @@ class Rig:
     poses: dict[str, dict[str, float]]
     rest_pose: str | None
     safety: SafetySpec
+    guiding: Any = None          # the guiding: section (puppet.guiding.rigspec.GuidingSpec) or None
 
     def pose(self, name: str) -> np.ndarray:
         """The named pose as a full state vector q (order ``skeleton.dof_names``) [rad or m]."""

@@ -21,7 +21,7 @@ from puppet.servos.protocols import drivers, protocols
 from puppet.servos.units import JointMapping
 
 TOP_KEYS = ["name", "description", "buses", "joints", "urdf", "servos", "limits", "effectors", "poses", "ik",
-            "safety"]
+            "safety", "guiding"]
 JOINT_KEYS = ["parent", "type", "offset", "orientation", "axis", "limits", "servo", "max_velocity",
               "max_acceleration", "dofs", "description"]
 DOF_KEYS = ["name", "axis", "limits", "servo", "max_velocity", "max_acceleration"]
@@ -96,8 +96,11 @@ def build_rig(doc: Any, path: Path, calibration: dict[str, dict] | None = None) 
         rest = pose_vector(skeleton, poses[rest_pose])
         skeleton = Skeleton(joints, effectors, rest=rest)
     name = doc.get("name", path.stem)
+    from puppet.guiding.rigspec import parse_guiding   # the guiding: section (docs/motion.md)
+
+    guiding = parse_guiding(f, doc.get("guiding"), skeleton, doc)
     return Rig(name=str(name), path=path, skeleton=skeleton, buses=buses, servos=servos, poses=poses,
-               rest_pose=rest_pose, safety=safety)
+               rest_pose=rest_pose, safety=safety, guiding=guiding)
 
 
 def _urdf_skeleton(f: Fields, doc: dict, path: Path) -> tuple[list[Joint], list[Effector], dict]:
