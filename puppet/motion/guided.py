@@ -86,13 +86,19 @@ class _Aim:
 
 
 def _followers(names: _Names, dofs: list[int], q: np.ndarray) -> dict[int, Follower]:
+    """A follower per DoF at ``MARGIN`` x its rates, within its limits (for a servo DoF: on the tick grid, as
+    the safety layer clamps them)."""
+    from puppet.safety import limits_from_rig
+
     rig = names.rig
     sk = rig.skeleton
+    grid = limits_from_rig(rig)
     out = {}
     for i in dofs:
         d = sk.dof_names[i]
+        lo, hi = (grid[d].lower, grid[d].upper) if d in grid else (float(sk.lower[i]), float(sk.upper[i]))
         out[i] = Follower(q[i], MARGIN * rig.safety.max_velocity[d], MARGIN * rig.safety.max_acceleration[d],
-                          float(sk.lower[i]), float(sk.upper[i]))
+                          lo, hi)
     return out
 
 
