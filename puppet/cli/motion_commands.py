@@ -128,7 +128,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                      accept_servo_state=args.accept_servo_state) as live:
             for d in live.diagnostics:
                 print(f"warning: {d}", file=sys.stderr)
-            log = run_timeline(timeline, rig, live, read_back=not args.no_read_back,
+            from puppet.guiding.playback import audio_for_run, report   # jaw_from_audio voices, if any
+            driven, voices, audio_notes = audio_for_run(timeline, live, args.fast)
+            log = run_timeline(timeline, rig, driven, read_back=not args.no_read_back,
                                progress=bar.update if bar else None)
             interrupted = log.interrupt or log.interrupted
             if interrupted:
@@ -138,6 +140,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar.close()
     stats = summarize(log, timeline, rig)
     print_summary(stats, rig)
+    for line in audio_notes + report(voices):
+        print(f"  {line}")
     if args.stats:
         write_output(args.stats, json.dumps(stats.to_dict(), indent=2) + "\n", "--stats")
         print(f"stats: {args.stats}")

@@ -63,6 +63,25 @@ def read_wav(path: str | Path) -> Audio:
     return Audio(data, rate)
 
 
+def read_audio(path: str | Path) -> Audio:
+    """A ``.wav`` through ``read_wav`` (standard library); any other format (FLAC, OGG, ...) through
+    soundfile (libsndfile), the ``audio`` extra."""
+    if Path(path).suffix.lower() == ".wav":
+        return read_wav(path)
+    try:
+        import soundfile  # type: ignore[import-not-found,import-untyped,unused-ignore]
+    except (ImportError, OSError):
+        raise AudioError("only WAV is read without extras: pip install 'puppet[audio]' for other formats "
+                         "(or convert it to WAV)") from None
+    try:
+        data, rate = soundfile.read(str(path), dtype="float64", always_2d=True)
+    except Exception as exc:                                # soundfile raises its own LibsndfileError
+        raise AudioError(f"cannot decode it: {exc}") from None
+    if len(data) == 0:
+        raise AudioError("the file has no samples")
+    return Audio(np.asarray(data).mean(axis=1), int(rate))
+
+
 def rms_envelope(audio: Audio, hop: float = HOP, window: float = WINDOW) -> np.ndarray:
     """Centred RMS over ``window`` [s] every ``hop`` [s] (value k at time k*hop): the loudness heard."""
     x2 = np.concatenate([[0.0], np.cumsum(audio.samples ** 2)])

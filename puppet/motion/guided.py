@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 
-from puppet.guiding.audio import AudioError, JawEnvelope, delay, jaw_envelope, read_wav
+from puppet.guiding.audio import Audio, AudioError, JawEnvelope, delay, jaw_envelope, read_audio
 from puppet.guiding.follow import Follower
 from puppet.guiding.gaze import GazeSolver
 from puppet.guiding.idle import BlinkShape, GradientNoise, breath
@@ -334,8 +334,9 @@ class JawTrack(GuideTrack):
     follower and the servo), through a speed/acceleration-limited follower."""
 
     def __init__(self, name: str, start: float, duration: float | None, names: _Names, dof: int,
-                 envelope: JawEnvelope, closed: float, opened: float, look: float, file: str) -> None:
-        self.names, self.dof, self.envelope = names, dof, envelope
+                 envelope: JawEnvelope, closed: float, opened: float, look: float, file: str,
+                 audio: Audio | None = None) -> None:
+        self.names, self.dof, self.envelope, self.audio = names, dof, envelope, audio
         self.closed, self.opened, self.look, self.file = closed, opened, look, file
         super().__init__(name, "set", start, duration)
         self.active_dofs.add(dof)
@@ -472,7 +473,7 @@ def compile_guide(spec: TrackSpec, guide: GuideSpec, names: _Names, rate: float)
                                         f"{rig.name!r}", list(names.dofs), key="dof")
             i = names.dof(name, where_of(guide.where, "dof"))
             try:
-                audio = read_wav(guide.file)
+                audio = read_audio(guide.file)
             except AudioError as exc:
                 raise guide.where.error(f"{guide.file}: {exc}", key="file") from None
             env = jaw_envelope(audio, guide.attack_ms / 1000, guide.release_ms / 1000, guide.follower, guide.gain,
@@ -487,7 +488,7 @@ def compile_guide(spec: TrackSpec, guide: GuideSpec, names: _Names, rate: float)
             look = (guide.lookahead_ms / 1000 if guide.lookahead_ms is not None
                     else jaw_lag(env, shut, opened, vmax, amax, rate))
             length = audio.duration if duration is None else duration
-            return JawTrack(spec.name, start, length, names, i, env, shut, opened, look, str(guide.file))
+            return JawTrack(spec.name, start, length, names, i, env, shut, opened, look, str(guide.file), audio)
         case _:
             assert_never(guide)
 

@@ -83,8 +83,8 @@ def _hold_script(points, hold=1.6):
         keys.append(f"{{at: {t:g}, point: {list(p)}, interp: linear}}")
         keys.append(f"{{at: {t + hold:g}, point: {list(p)}, interp: linear}}")
         t += hold + 0.02
-    return ("rig: {rigs}/animatronic_head.yaml\nrate: 50\nduration: %g\ntracks:\n  - name: look\n"
-            "    look_at: {path: [%s]}\n" % (t, ", ".join(keys)))
+    return ("rig: {rigs}/animatronic_head.yaml\nrate: 50\nduration: " + f"{t:g}" + "\ntracks:\n  - name: look\n"
+            "    look_at: {path: [" + ", ".join(keys) + "]}\n")
 
 
 @pytest.mark.timeout(120)
@@ -93,8 +93,6 @@ def test_on_the_simulator_the_servos_point_every_eye_at_each_rest_target(head, w
     tl = compile_script(load_script(write_script(_hold_script(TARGETS, hold))), head)
     solver = GazeSolver(head.skeleton, head.guiding.gaze)
     with puppet.connect(head, virtual_time=True) as live:
-        since = {b: len(s.log_records) for b, s in live.simulator.items()}
-        assert all(v == 0 or v > 0 for v in since.values())
         log = run_timeline(tl, head, live)
         times, ticks, col = received(live, head)
         limits = live.limits

@@ -110,7 +110,7 @@ def test_envelope_is_silent_between_words() -> None:
     loud = rms_envelope(audio)
     assert loud.max() > 0 and env.level.max() == pytest.approx(1.0)
     gaps = [(b1, a2) for (_, b1), (a2, _) in zip(bursts, bursts[1:]) if a2 - b1 > 0.2]
-    for b1, a2 in gaps:
+    for b1, _ in gaps:
         assert env(b1 + 0.15) < 0.2
 
 
@@ -123,3 +123,30 @@ def test_a_file_that_is_not_a_wav_is_a_script_error(head, write_script, tmp_path
                            "m.yaml")
     with pytest.raises(ScriptError, match=r"jaw_from_audio\.file: audio file .*nope.wav.* does not exist"):
         load_script(missing)
+
+
+@pytest.mark.timeout(60)
+def test_audio_sync_starts_the_voice_at_its_script_time_and_reports_the_offset(head, write_script, tmp_path) -> None:
+    from puppet.guiding.playback import AudioSync, audio_for_run, report
+
+    path, _ = _jaw_script(write_script, tmp_path, 3)
+    text = path.read_text().replace("  - name: voice\n", "  - name: voice\n    start: 0.5\n")
+    tl = compile_script(load_script(write_script(text, "late.yaml")), head)
+    started = []
+    with puppet.connect(head, virtual_time=True) as live:
+        driven, voices, notes = audio_for_run(tl, live, fast=True)
+        assert driven is live and notes and "not played in virtual time" in notes[0]
+        from puppet.guiding.playback import Voice
+        track = tl.tracks[0]
+        voice = Voice("line.wav", track.audio.samples, track.audio.rate, track.start)
+
+        def play(v):
+            started.append(live.now())
+            return 0.030                               # the sound card's output latency
+
+        sync = AudioSync(live, [voice], play=play, clock=live.now)
+        log = run_timeline(tl, head, sync)
+    assert len(started) == 1
+    assert voice.offset == pytest.approx(0.030, abs=1 / RATE + 1e-9)
+    assert started[0] - log.sent_at[0] == pytest.approx(0.5, abs=1 / RATE + 1e-9)
+    assert "offset +" in report([voice])[0] and "ms" in report([voice])[0]
