@@ -7,6 +7,8 @@ Messages (UDP, python-osc):
 ``/puppet/effector/NAME x y z`` move an effector (or any frame) to a world position [m] by IK; the
                                 effector targets given since the last joint/pose message are held together
 ``/puppet/pose NAME``           target a named pose of the rig
+``/puppet/look x y z``          aim the rig's gaze chain (``guiding.gaze``) at a world point [m]: eyes and
+                                neck by their weights, limits redistributed, eyes converged
 ``/puppet/stop``                stop: the targets become the goals last sent, so the puppet halts
 ``/puppet/quit``                end the live session (the rig's exit sequence runs)
 ==============================  ===========================================================================
@@ -153,6 +155,8 @@ class OscCommands:
             self._effector(parts[1], args)
         elif kind == "pose" and len(parts) == 1:
             self._pose(args)
+        elif kind == "look" and len(parts) == 1:
+            self._look(args)
         elif kind in ("stop", "quit") and len(parts) == 1:
             if args:
                 raise _Bad(f"/puppet/{kind} takes no arguments, got {len(args)}")
@@ -162,7 +166,7 @@ class OscCommands:
                 self.quit.set()
         else:
             raise _Bad("unknown address (valid: /puppet/joint/NAME deg, /puppet/effector/NAME x y z, "
-                       "/puppet/pose NAME, /puppet/stop, /puppet/quit)")
+                       "/puppet/pose NAME, /puppet/look x y z, /puppet/stop, /puppet/quit)")
 
     def _joint(self, name: str, args: tuple[Any, ...]) -> None:
         if name not in self.rig.servos:
@@ -183,6 +187,21 @@ class OscCommands:
         with self._lock:
             self._q = np.asarray(q, float).copy()
             self._effectors.clear()
+            self.stop_requested = False
+
+    def _look(self, args: tuple[Any, ...]) -> None:
+        gaze = getattr(getattr(self.rig, "guiding", None), "gaze", None)
+        if gaze is None:
+            raise _Bad(f"rig {self.rig.name!r} has no guiding.gaze section (the DoFs that share the gaze)")
+        point = np.array(_numbers(args, 3, "x y z in metres"))
+        from puppet.guiding.gaze import GazeSolver
+
+        with self._lock:
+            q0 = self._q.copy()
+        q = GazeSolver(self.rig.skeleton, gaze).aim(q0, point)
+        with self._lock:
+            for i in gaze.dofs:
+                self._q[i] = q[i]
             self.stop_requested = False
 
     def _effector(self, name: str, args: tuple[Any, ...]) -> None:
