@@ -48,10 +48,12 @@ class GazeSolver:
             return np.eye(3)
         return self.sk.frame(q, self.spec.root)[:3, :3]
 
-    def error(self, q: np.ndarray, point: np.ndarray, frame: str | None = None) -> tuple[float, float]:
-        """(yaw, pitch) [rad] the line of sight of ``frame`` must still turn to point at ``point``."""
+    def error(self, q: np.ndarray, point: np.ndarray, frame: str | None = None,
+              root: np.ndarray | None = None) -> tuple[float, float]:
+        """(yaw, pitch) [rad] the line of sight of ``frame`` must still turn to point at ``point``;
+        ``root``: the root frame's rotation when known (the stages do not move it)."""
         o, g = self.sight(q, frame)
-        R = self._root(q).T
+        R = (self._root(q) if root is None else root).T
         ty, tp = angles(R @ (np.asarray(point, float) - o))
         gy, gp = angles(R @ g)
         return _wrap(ty - gy), tp - gp
@@ -63,15 +65,16 @@ class GazeSolver:
         c = float(np.dot(g, d) / max(np.linalg.norm(d) * np.linalg.norm(g), 1e-12))
         return math.acos(min(max(c, -1.0), 1.0))
 
-    def _gains(self, q: np.ndarray, point: np.ndarray, dofs: list[int], frame: str | None) -> np.ndarray:
+    def _gains(self, q: np.ndarray, point: np.ndarray, dofs: list[int], frame: str | None,
+               root: np.ndarray) -> np.ndarray:
         """d(error)/d(q_i) (2, n): how each DoF turns the line of sight (yaw row, pitch row), negated."""
-        e0 = np.array(self.error(q, point, frame))
+        e0 = np.array(self.error(q, point, frame, root))
         out = np.zeros((2, len(dofs)))
         h = 1e-5
         for k, i in enumerate(dofs):
             qh = q.copy()
             qh[i] += h
-            out[:, k] = (e0 - np.array(self.error(qh, point, frame))) / h
+            out[:, k] = (e0 - np.array(self.error(qh, point, frame, root))) / h
         return out
 
     def solve(self, q: np.ndarray, point: np.ndarray, free: list[int] | None = None) -> np.ndarray:
@@ -82,8 +85,10 @@ class GazeSolver:
         """
         stages = list(range(len(self.spec.stages))) if free is None else list(free)
         q = np.array(q, dtype=float)
+        gains_of: dict[int, np.ndarray] = {}           # per axis, from the first iteration (quasi-Newton)
+        root = self._root(q)
         for _ in range(ITERATIONS):
-            e = self.error(q, point)
+            e = self.error(q, point, None, root)
             if abs(e[0]) < TOLERANCE and abs(e[1]) < TOLERANCE:
                 break
             for axis in (0, 1):
@@ -91,7 +96,9 @@ class GazeSolver:
                 dofs = [(s, i) for s, i in dofs if i is not None]
                 if not dofs:
                     continue
-                gains = self._gains(q, point, [i for _, i in dofs], None)[axis]
+                if axis not in gains_of:
+                    gains_of[axis] = self._gains(q, point, [i for _, i in dofs], None, root)[axis]
+                gains = gains_of[axis]
                 use = [(s, i, g) for (s, i), g in zip(dofs, gains) if abs(g) > 0.2]
                 if not use:
                     continue
@@ -129,12 +136,15 @@ class GazeSolver:
     def converge(self, q: np.ndarray, point: np.ndarray) -> np.ndarray:
         """``q`` with each eye's own pan DoF turned onto ``point`` (vergence), within its limits."""
         q = np.array(q, dtype=float)
+        root = self._root(q)
         for eye in self.spec.eyes:
+            g = None
             for _ in range(6):
-                ey, _ = self.error(q, point, eye.frame)
+                ey, _ = self.error(q, point, eye.frame, root)
                 if abs(ey) < TOLERANCE:
                     break
-                g = self._gains(q, point, [eye.pan], eye.frame)[0, 0]
+                if g is None:
+                    g = self._gains(q, point, [eye.pan], eye.frame, root)[0, 0]
                 if abs(g) < 0.2:
                     break
                 q[eye.pan] = min(max(q[eye.pan] + ey / g, self.lo[eye.pan]), self.hi[eye.pan])
