@@ -37,8 +37,10 @@ else:  # pragma: no cover - Python 3.10
         """A branch a type checker proves unreachable."""
         raise AssertionError(f"unhandled guiding kind {type(value).__name__}")
 
-#: fraction of the rig's max_velocity / max_acceleration the guiding followers use
-MARGIN = 0.9
+#: fraction of the rig's max_velocity / max_acceleration the guiding followers use: the rest leaves the
+#: safety layer's send-time cap (max_velocity x the time since the previous write returned) room for the
+#: bus write and timing jitter in real time
+MARGIN = 0.75
 
 
 class GuideTrack(Track):

@@ -125,7 +125,7 @@ def test_a_jump_is_a_saccade_at_eye_speed_the_neck_follows_slower(head, write_sc
     after = t[1:] > 1.0
     e, n = sk.index("eyes.pan"), sk.index("neck.pan")
     vmax_eye = head.safety.max_velocity["eyes.pan"]
-    assert np.abs(v[after, e]).max() >= 0.85 * vmax_eye           # the eyes jump at (0.9 x) their speed
+    assert np.abs(v[after, e]).max() >= 0.7 * vmax_eye            # the eyes jump at (0.75 x) their speed
     assert np.abs(v[after, e]).max() <= vmax_eye + 1e-9
     assert np.abs(v[after, n]).max() < 0.7 * np.abs(v[after, e]).max()
     # the eyes arrive first: when the eyes' gaze reaches the target the neck is still far from its share
@@ -133,7 +133,7 @@ def test_a_jump_is_a_saccade_at_eye_speed_the_neck_follows_slower(head, write_sc
     err = np.array([_err_deg(solver, qq, (1, -0.5, 0.16), "eyes") for qq in q])
     k_on = int(np.argmax((t > 1.0) & (err < 1.0)))
     rest = solver.solve(q[k_on], np.array([1, -0.5, 0.16]))
-    assert abs(q[k_on, n] - rest[n]) > math.radians(5)
+    assert abs(q[k_on, n] - rest[n]) > math.radians(3)
     assert err[-1] < 0.2
     assert len(tl.tracks[0].saccades) >= 1 and 1.0 <= tl.tracks[0].saccades[0] <= 1.05
 
