@@ -37,14 +37,14 @@ joints:
     offset: [0, 0.03, 0]
     axis: [0, 0, 1]
     limits: [-15, 15]
-    servo: {bus: head, id: 8, model: XL330-M288}
+    servo: {bus: head, id: 6, model: XL330-M288}
   right_eye:
     parent: eyes
     type: revolute
     offset: [0, -0.03, 0]
     axis: [0, 0, 1]
     limits: [-15, 15]
-    servo: {bus: head, id: 9, model: XL330-M288}
+    servo: {bus: head, id: 7, model: XL330-M288}
   upper_lid:
     parent: skull
     type: revolute
@@ -53,7 +53,7 @@ joints:
     limits: [-40, 20]
     max_velocity: 450           # eyelids are light and blinks are fast (XL330 no-load: 618 deg/s)
     max_acceleration: 20000
-    servo: {bus: head, id: 6, model: XL330-M288}
+    servo: {bus: head, id: 8, model: XL330-M288}
   lower_lid:
     parent: skull
     type: revolute
@@ -62,7 +62,7 @@ joints:
     limits: [-20, 30]
     max_velocity: 450
     max_acceleration: 20000
-    servo: {bus: head, id: 7, model: XL330-M288, direction: -1}
+    servo: {bus: head, id: 9, model: XL330-M288, direction: -1}
 effectors:
   chin: {joint: jaw, offset: [0.06, 0, -0.02]}
   gaze: {joint: eyes, offset: [0.5, 0, 0]}

@@ -133,6 +133,12 @@ poses:
     right_elbow: -60
 ik:
   rest_pose: rest
+guiding:                      # look_at: the head leads, the waist follows (docs/motion.md, "Guiding tracks")
+  gaze:
+    eye: head                 # line of sight: x of the head effector's frame
+    chain:
+      - {pan: neck.yaw, tilt: neck.pitch, weight: 0.8}
+      - {pan: waist, weight: 0.2, follow_ms: 400}
 safety:
   max_velocity: 150
   max_acceleration: 900

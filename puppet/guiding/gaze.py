@@ -81,7 +81,8 @@ class GazeSolver:
         """``q`` with the stages aimed at ``point`` [m, world]: shares by weight, limits redistributed.
 
         ``free``: indices of the stages allowed to move (default all; the others keep their values and
-        the free ones take the whole remaining angle). Vergence DoFs are not touched (see ``converge``).
+        the free ones share the whole remaining angle by their weights). Vergence DoFs are not touched
+        (see ``converge``).
         """
         stages = list(range(len(self.spec.stages))) if free is None else list(free)
         q = np.array(q, dtype=float)
@@ -103,7 +104,7 @@ class GazeSolver:
                 if not use:
                     continue
                 weights = np.array([self.spec.stages[s].weight for s, _, _ in use])
-                if free is not None or weights.sum() <= 0:
+                if weights.sum() <= 0:
                     weights = np.ones(len(use))
                 weights = weights / weights.sum()
                 total = sum(g * q[i] for _, i, g in use) + e[axis]

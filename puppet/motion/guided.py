@@ -118,6 +118,13 @@ class LookAtTrack(GuideTrack):
                  target: AimTarget, vergence: bool) -> None:
         self.names, self.gaze, self.aim, self.vergence = names, gaze, _Aim(target), vergence
         self.solver = GazeSolver(names.rig.skeleton, gaze)
+        # stages that move an effector target are left out: turning them does not change where it is seen
+        moves: set[int] = set()
+        if target.effector is not None:
+            from puppet.motion.chains import chain_dofs
+
+            moves = set(chain_dofs(names.rig.skeleton, [target.effector]).tolist())
+        self.free = [k for k, s in enumerate(gaze.stages) if k == 0 or not ({s.pan, s.tilt} & moves)]
         super().__init__(name, "set", start, duration)
         self.active_dofs.update(gaze.dofs if vergence else [i for s in gaze.stages for i in (s.pan, s.tilt)
                                                             if i is not None])
@@ -143,8 +150,13 @@ class LookAtTrack(GuideTrack):
             q[i] = fo.x
         point = self.aim(tl, state)
         stages = self.gaze.stages
-        want = self.solver.solve(q, point)                   # every stage at its share (the rest solution)
-        for s in stages[1:]:
+        want = self.solver.solve(q, point, self.free)        # every stage at its share (the rest solution)
+        for n, s in enumerate(stages[1:], start=1):
+            if n not in self.free:                           # it moves the target: it keeps its layered value
+                for j in (s.pan, s.tilt):
+                    if j is not None:
+                        q[j] = self._f[j].step(state.joint_value(j), dt)
+                continue
             k = 1.0 if s.follow <= 0 else 1.0 - math.exp(-dt / s.follow)
             for j in (s.pan, s.tilt):
                 if j is not None:

@@ -12,7 +12,7 @@ from puppet.guiding.gaze import GazeSolver
 from puppet.motion import compile_script, load_script, Player
 from puppet.motion.runner import run_timeline
 
-from conftest import received, ticks_to_q
+from guiding_helpers import received, ticks_to_q
 
 EYES = ("eyes", "left_eye", "right_eye")
 #: visitor positions within reach of the chain [m] (head base frame; the eyes are at z = 0.16)
@@ -151,3 +151,36 @@ def test_a_slowly_moving_target_is_pursued_without_saccades(head, write_script) 
     err = [_err_deg(solver, f.q, (1, y, np.interp(f.t, [1, 5], [0.3, 0.1])), "eyes")
            for f, y in zip(frames, aim) if 2.0 <= f.t <= 5.0]
     assert max(err) < 1.0                                    # the eyes keep the moving target in view
+
+
+def test_looking_at_an_effector_the_marionette_follows_its_own_hand(write_script) -> None:
+    """An effector target: the marionette watches its right hand as the arm rises. The waist also moves
+    the hand, so it is left out of the look (turning it would not change where the hand is seen)."""
+    rig = puppet.load_rig(puppet_rigs() / "marionette.yaml")
+    text = ("rig: {rigs}/marionette.yaml\nrate: 50\nduration: 4\ntracks:\n"
+            "  - {name: arm, keyframes: [{at: 0, joints: {right_shoulder.roll: -10, right_elbow: -20}},"
+            " {at: 2.5, joints: {right_shoulder.roll: -80, right_elbow: -60}}]}\n"
+            "  - {name: watch, look_at: {effector: right_hand}}\n")
+    tl = compile_script(load_script(write_script(text)), rig)
+    assert tl.tracks[1].free == [0]
+    frames = Player(tl, rig.skeleton, rig.rest()).frames()
+    solver = GazeSolver(rig.skeleton, rig.guiding.gaze)
+    last = frames[-1].q
+    hand = rig.skeleton.frame(last, "right_hand")[:3, 3]
+    assert math.degrees(solver.angle_error(last, hand, "head")) <= 1.0
+    assert last[rig.skeleton.index("waist")] == pytest.approx(rig.rest()[rig.skeleton.index("waist")])
+    assert all(rig.skeleton.within_limits(f.q, 1e-9) for f in frames)
+
+
+def test_the_marionette_waist_takes_its_share_of_a_point(write_script) -> None:
+    rig = puppet.load_rig(puppet_rigs() / "marionette.yaml")
+    sk = rig.skeleton
+    q = GazeSolver(sk, rig.guiding.gaze).solve(rig.rest(), np.array([1.0, 0.8, 0.49]))
+    yaw, waist = q[sk.index("neck.yaw")], q[sk.index("waist")]
+    assert waist / (yaw + waist) == pytest.approx(0.2, abs=0.02)
+
+
+def puppet_rigs():
+    from guiding_helpers import RIGS
+
+    return RIGS

@@ -15,7 +15,7 @@ from puppet.guiding.testsignal import syllables, voice, write_wav
 from puppet.motion import compile_script, load_script
 from puppet.motion.runner import run_timeline
 
-from conftest import received, ticks_to_q
+from guiding_helpers import received, ticks_to_q
 
 RATE = 50
 

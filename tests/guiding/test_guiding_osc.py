@@ -36,7 +36,7 @@ def test_look_sets_the_gaze_targets(head) -> None:
 
 
 def test_look_on_a_rig_without_a_gaze_section_is_ignored_with_a_reason() -> None:
-    from conftest import RIGS
+    from guiding_helpers import RIGS
 
     rig = puppet.load_rig(RIGS / "so101_arm.yaml")
     ev = OscCommands(rig).handle("/puppet/look", 1.0, 0.0, 0.0)

@@ -16,7 +16,7 @@ from puppet.motion import compile_script, load_script, Player
 from puppet.motion import guide_specs
 from puppet.motion.runner import run_timeline
 
-from conftest import RIGS, SCRIPTS
+from guiding_helpers import RIGS, SCRIPTS
 
 HEAD = "rig: {rigs}/animatronic_head.yaml\n"
 
