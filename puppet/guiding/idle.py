@@ -1,7 +1,7 @@
-"""Seeded idle signals: blink envelopes, saccade schedules, breathing and band-limited gradient noise.
+"""Idle signal shapes: a blink, a breath and band-limited gradient noise (seeded).
 
-Every signal is a pure function of time built from a ``numpy.random.Generator`` seeded by the track's
-``seed``: the same seed gives the same motion, run after run.
+The random event times of blinks and saccades are drawn by the tracks (``puppet.motion.guided``) from a
+``numpy.random.Generator`` seeded by the track's ``seed``: the same seed gives the same motion.
 """
 from __future__ import annotations
 
@@ -40,56 +40,6 @@ class BlinkShape:
             return 1.0
         u = (t - self.close - self.hold) / self.open
         return 1.0 - _min_jerk(u)                          # opening eased, slower
-
-
-def schedule(rng: np.random.Generator, interval: tuple[float, float], duration: float,
-             first: float | None = None) -> np.ndarray:
-    """Event start times [s] in [0, duration): gaps drawn uniformly from ``interval`` [s] (the first
-    event after a gap too, unless ``first`` [s] is given)."""
-    lo, hi = interval
-    out = []
-    t = float(rng.uniform(lo, hi)) if first is None else float(first)
-    while t < duration:
-        out.append(t)
-        t += float(rng.uniform(lo, hi))
-    return np.array(out)
-
-
-class BlinkSignal:
-    """Blinks at random intervals: ``closed(t)`` in [0, 1] (1 = lids shut)."""
-
-    def __init__(self, seed: int, interval: tuple[float, float], shape: BlinkShape, duration: float) -> None:
-        self.shape = shape
-        rng = np.random.default_rng(seed)
-        self.starts = schedule(rng, (max(interval[0], shape.length), max(interval[1], shape.length)), duration)
-
-    def __call__(self, t: float) -> float:
-        k = int(np.searchsorted(self.starts, t, side="right")) - 1
-        return self.shape(t - self.starts[k]) if k >= 0 else 0.0
-
-
-class SaccadeSignal:
-    """Small random gaze shifts: at random times the offset jumps (a fast min-jerk move of ``move`` [s])
-    to a new random point within ``amplitude`` (a disc: yaw, pitch [rad]) and holds there."""
-
-    def __init__(self, seed: int, interval: tuple[float, float], amplitude: float, move: float,
-                 duration: float) -> None:
-        rng = np.random.default_rng(seed)
-        self.starts = schedule(rng, interval, duration)
-        r = amplitude * np.sqrt(rng.uniform(0.0, 1.0, len(self.starts)))
-        a = rng.uniform(0.0, 2 * math.pi, len(self.starts))
-        self.points = np.column_stack([r * np.cos(a), r * np.sin(a)])
-        self.move = move
-
-    def __call__(self, t: float) -> tuple[float, float]:
-        """(pan, tilt) offset [rad] at ``t`` [s]."""
-        k = int(np.searchsorted(self.starts, t, side="right")) - 1
-        if k < 0:
-            return 0.0, 0.0
-        prev = self.points[k - 1] if k > 0 else np.zeros(2)
-        u = _min_jerk((t - self.starts[k]) / self.move) if self.move > 0 else 1.0
-        p = prev + (self.points[k] - prev) * u
-        return float(p[0]), float(p[1])
 
 
 def breath(phase: float, inhale: float = 0.4) -> float:

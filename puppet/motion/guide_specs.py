@@ -183,9 +183,6 @@ def parse_guide_track(p: Any, t: dict, key: str, container: Any, item: Any) -> t
     if len(kinds) != 1:
         raise p.fail(key, f"a guiding track has exactly one kind, got {kinds}", GUIDE_KINDS, container, item)
     kind = kinds[0]
-    for other in ("steps", "keyframes"):
-        if other in t:  # pragma: no cover - rejected by the key check above
-            raise p.fail(f"{key}.{other}", f"a {kind} track has no {other}", container=t, item=other)
     name = f.string(t.get("name", f"track{item}"), f"{key}.name", t, "name")
     mode = f.string(t.get("mode", GUIDE_MODES[kind]), f"{key}.mode", t, "mode", (GUIDE_MODES[kind],))
     start = f.number(t.get("start", 0.0), f"{key}.start", t, "start", minimum=0.0)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
@@ -247,15 +248,17 @@ class ReachTrack(GuideTrack):
 class SignalTrack(GuideTrack):
     """An additive idle layer: ``signal(tl, state)`` gives the offsets {DoF index: rad or m}."""
 
-    def __init__(self, name: str, start: float, duration: float | None, dofs: list[int], signal) -> None:  # noqa: ANN001
+    def __init__(self, name: str, start: float, duration: float | None, dofs: list[int],
+                 signal: Callable[[float, State], dict[int, float]]) -> None:
         self.signal = signal
         super().__init__(name, "add", start, duration)
         self.active_dofs.update(dofs)
 
     def reset(self) -> None:
         super().reset()
-        if hasattr(self.signal, "reset"):
-            self.signal.reset()
+        reset = getattr(self.signal, "reset", None)
+        if reset is not None:
+            reset()
 
     def sample(self, t: float, state: State) -> TrackSample | None:
         times = self._time(t)
