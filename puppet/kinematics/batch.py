@@ -25,15 +25,17 @@ continuous), which is what a clip wants.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
 
 from puppet.errors import KinematicsError, UnknownNameError
+from puppet.kinematics.backend import kernel as _kernel_for
 from puppet.kinematics.chain import Chain, Frames, forward_batch
-from puppet.kinematics.ik import _OPTION_NAMES, IKOptions, _parse_targets, _Static, solve_ik
+from puppet.kinematics.ik import _NULL_FAR, _OPTION_NAMES, IKOptions, IKResult, _parse_targets, _Static, solve_ik
 from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import rotation_log_batch
 
@@ -52,6 +54,7 @@ class BatchIKResult:
         iterations: vectorised linearisations per frame (frames,), plus those of ``solve_ik`` fallbacks.
         fallbacks: how many frames the vectorised loop left to ``solve_ik``.
         dof_names: names of the columns of q.
+        smoothed: branch switches spread over the frames before them (see ``_smooth_switches``).
     """
 
     q: np.ndarray
@@ -61,6 +64,7 @@ class BatchIKResult:
     iterations: np.ndarray
     fallbacks: int
     dof_names: tuple[str, ...]
+    smoothed: int = 0
 
     @property
     def all_converged(self) -> bool:
@@ -142,6 +146,7 @@ class _BatchProblem:
         self.k = len(st.dofs)
         self.lo, self.hi = st.lo, st.hi
         self.full0 = q_start[chain.dofs].copy()            # chain state with the locked DoFs at q0
+        self.rest = sk.rest[st.dofs]                       # (the compiled kernel's argument; no null space)
         self.pose = st.pose
         self.t, self.n_pose = st.t, st.n_pose
         self.P = np.stack([arrays[n][:, :3, 3] if arrays[n].ndim == 3 else arrays[n] for n in names], axis=1)
@@ -342,6 +347,86 @@ def _levels(F: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     return out
 
 
+class _Clip:
+    """The per-frame arrays of a clip (q (F, n), converged, position/orientation errors, iterations) and one
+    way to fill them: solve chosen frames from chosen seeds, one ``solve_ik``-style attempt each (no
+    restarts), in the compiled kernel or, without it, by ``solve_ik(restarts=0)``."""
+
+    def __init__(self, sk: Skeleton, bp: _BatchProblem, opts: IKOptions, options: Mapping[str, object],
+                 frame_targets: Callable[[int], dict[str, np.ndarray]], names: list[str], F: int,
+                 kern: ModuleType | None) -> None:
+        self.sk, self.bp, self.opts, self.kern = sk, bp, opts, kern
+        self.frame_targets, self.names = frame_targets, names
+        self.options = {**options, "restarts": 0}
+        self.q = np.empty((F, sk.n))
+        self.conv = np.zeros(F, dtype=np.bool_)
+        self.perr = np.zeros((F, bp.t))
+        self.oerr = np.zeros((F, bp.n_pose))
+        self.iters = np.zeros(F, dtype=np.int64)
+        self._Q = np.zeros((F, bp.k))                 # the kernel's solved-DoF rows
+
+    def copy(self) -> _Clip:
+        c = object.__new__(_Clip)
+        c.__dict__.update(self.__dict__)
+        for k in ("q", "conv", "perr", "oerr", "iters", "_Q"):
+            setattr(c, k, getattr(self, k).copy())
+        return c
+
+    def store(self, i: int, res: IKResult) -> None:
+        """Frame i from a ``solve_ik`` result (its iterations added to the frame's)."""
+        self.q[i], self.conv[i] = res.q, res.converged
+        self.iters[i] += res.iterations
+        self.perr[i] = [res.residuals[n].position_error for n in self.names]
+        self.oerr[i] = [res.residuals[n].orientation_error for n, p in zip(self.names, self.bp.pose) if p]
+
+    def run(self, order: np.ndarray, seeds: np.ndarray, chained: bool, stop: bool) -> int:
+        """Solve frames ``order`` from ``seeds`` (full q, one per frame, or only the first when ``chained``:
+        then each frame starts from the previous one's solution); with ``stop``, stop after the first frame
+        that does not converge. Returns how many frames of ``order`` were solved."""
+        bp, opts = self.bp, self.opts
+        if self.kern is None:
+            q = seeds[0]
+            for n, i in enumerate(order.tolist()):
+                self.iters[i] = 0
+                res = solve_ik(self.sk, self.frame_targets(i), q0=q if chained else seeds[n],
+                               **self.options)  # type: ignore[arg-type]
+                self.store(i, res)
+                q = res.q
+                if stop and not res.converged:
+                    return n + 1
+            return len(order)
+        kch, kst, ksv = bp.static.kdata
+        self.q[order] = seeds[0] if chained else seeds              # locked DoFs and DoFs moving no target
+        sq = np.minimum(np.maximum(np.ascontiguousarray(seeds[:, bp.dofs]), bp.lo), bp.hi)
+        done = self.kern.frames(*kch, *kst, *ksv, bp.rest, bp.P, bp.R, bp.wp, bp.wo, bp.full0.copy(),
+                                np.ascontiguousarray(order, dtype=np.int64), sq, chained, stop,
+                                int(opts.max_iterations), float(opts.position_tolerance),
+                                float(opts.orientation_tolerance), float(opts.null_space_gain), _NULL_FAR,
+                                float(opts.max_step), float(opts.damping), self._Q, self.perr, self.oerr,
+                                self.iters, self.conv)
+        rows = order[:done]
+        self.q[rows[:, None], bp.dofs[None, :]] = self._Q[rows]
+        return int(done)
+
+
+def _solve_compiled(clip: _Clip) -> int:
+    """Frames 1.. one after the other, each one attempt from the previous frame's solution; a frame that
+    attempt leaves unconverged goes to ``solve_ik`` (restarts) from the previous frame's solution, and the
+    next frames go on from it. Returns the number of such fallbacks."""
+    F = len(clip.q)
+    fallbacks = 0
+    i = 1
+    while i < F:
+        done = clip.run(np.arange(i, F), clip.q[i - 1:i], chained=True, stop=True)
+        last = i + done - 1
+        if not clip.conv[last]:
+            fallbacks += 1
+            clip.store(last, solve_ik(clip.sk, clip.frame_targets(last), q0=clip.q[last - 1],
+                                      **{**clip.options, "restarts": clip.opts.restarts}))  # type: ignore
+        i = last + 1
+    return fallbacks
+
+
 def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, npt.ArrayLike]]
                    | Mapping[str, npt.ArrayLike], q0: npt.ArrayLike | None = None,
                    **options: object) -> BatchIKResult:
@@ -374,26 +459,37 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
     names, arrays, F = _stack_targets(skeleton, targets_per_frame)
     q_start = skeleton.rest.copy() if q0 is None else skeleton.clip(skeleton.check_q(q0, "q0"))
     bp = _BatchProblem(skeleton, names, arrays, opts, q_start)
-    batch = _Batch(bp, opts)
 
     def frame_targets(i: int) -> dict[str, np.ndarray]:
         return {n: arrays[n][i] for n in names}
 
-    Qall = np.empty((F, skeleton.n))
-    Qall[:] = q_start
-    conv = np.zeros(F, dtype=bool)
-    perr = np.zeros((F, bp.t))
-    oerr = np.zeros((F, bp.n_pose))
-    iters = np.zeros(F, dtype=int)
+    kern = _kernel_for(opts.backend)
+    clip = _Clip(skeleton, bp, opts, options, frame_targets, names, F, kern)
+    clip.q[:] = q_start
+    clip.store(0, solve_ik(skeleton, frame_targets(0), q0=q_start, **options))  # type: ignore[arg-type]
+    fallbacks = _solve_compiled(clip) if kern is not None else _solve_levels(clip, _Batch(bp, opts))
+    smoothed = 0
+    for _ in range(_SWITCH_PASSES):             # a second pass takes what the first left (a span cut short)
+        n = _smooth_switches(clip)
+        smoothed += n
+        if not n:
+            break
+    return BatchIKResult(q=clip.q, converged=clip.conv, position_error=clip.perr.max(axis=1),
+                         orientation_error=clip.oerr.max(axis=1) if bp.n_pose else np.zeros(F),
+                         iterations=clip.iters, fallbacks=fallbacks, dof_names=skeleton.dof_tuple,
+                         smoothed=smoothed)
+
+
+def _solve_levels(clip: _Clip, batch: _Batch) -> int:
+    """The numpy path: coarse frames by ``solve_ik``, then the vectorised levels (module docstring)."""
+    bp, opts, Qall = clip.bp, clip.opts, clip.q
+    F = len(Qall)
     fallbacks = 0
 
     def scalar(i: int, seed: np.ndarray) -> None:
-        res = solve_ik(skeleton, frame_targets(i), q0=seed, **options)  # type: ignore[arg-type]
-        Qall[i], conv[i], iters[i] = res.q, res.converged, iters[i] + res.iterations
-        perr[i] = [res.residuals[n].position_error for n in names]
-        oerr[i] = [res.residuals[n].orientation_error for n, p in zip(names, bp.pose) if p]
+        clip.store(i, solve_ik(clip.sk, clip.frame_targets(i), q0=seed,
+                               **{**clip.options, "restarts": opts.restarts}))  # type: ignore[arg-type]
 
-    scalar(0, q_start)
     for i in range(_COARSE, F, _COARSE):           # the coarse frames, each from the one before
         scalar(i, Qall[i - _COARSE])
     rng = np.random.default_rng(opts.seed)
@@ -406,12 +502,56 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
         Qk = np.minimum(np.maximum(seeds[:, bp.dofs], bp.lo), bp.hi)
         Q, done, pe, oe, it = batch.solve(Qk, frames, _LEVEL_BUDGET, rng)
         Qall[frames[:, None], bp.dofs[None, :]] = Q
-        conv[frames], perr[frames], oerr[frames], iters[frames] = done, pe, oe, it
+        clip.conv[frames], clip.perr[frames], clip.oerr[frames], clip.iters[frames] = done, pe, oe, it
         for j in np.flatnonzero(~done):
             fallbacks += 1
             scalar(int(frames[j]), Qall[frames[j]])      # from the vectorised loop's best attempt
-    return BatchIKResult(q=Qall, converged=conv, position_error=perr.max(axis=1),
-                         orientation_error=oerr.max(axis=1) if bp.n_pose else np.zeros(F),
-                         iterations=iters, fallbacks=fallbacks, dof_names=skeleton.dof_tuple)
+    return fallbacks
+
+
+_SWITCH_FACTOR, _SWITCH_MIN = 8.0, 0.1   # a branch switch: a step > 8x the clip's median step and > 0.1 rad
+_SWITCH_SPAN = 60                        # frames over which a switch is spread (0.5 s at 120 fps)
+_SWITCH_PASSES = 2
+
+
+def _smooth_switches(clip: _Clip) -> int:
+    """Spread each branch switch (a jump between consecutive converged frames) over the frames before it.
+
+    At a jump from frame i - 1 to i (solution branch A before, B from i on): solve frames i - 1, i - 2, ...
+    backwards from frame i's solution (branch B, up to ``_SWITCH_SPAN`` frames, while they converge), then
+    re-solve those frames from the blend ``(1 - a) A_j + a B_j``, ``a`` rising from 0 to 1 over the span.
+    The repair is kept only if every frame of it converged and the span's largest step shrank.
+    Returns the number of switches smoothed."""
+    Q = clip.q
+    F = len(Q)
+    if F < 3:
+        return 0
+    step = np.abs(np.diff(Q, axis=0)).max(axis=1)                  # step[i - 1]: from frame i - 1 to i
+    limit = max(_SWITCH_FACTOR * float(np.median(step)), _SWITCH_MIN)
+    smoothed = 0
+    for i in (np.flatnonzero(step > limit) + 1).tolist():
+        if not (clip.conv[i] and clip.conv[i - 1]):
+            continue
+        back = clip.copy()
+        order = np.arange(i - 1, max(0, i - _SWITCH_SPAN) - 1, -1)
+        done = back.run(order, Q[i:i + 1], chained=True, stop=True)
+        if not back.conv[order[done - 1]]:
+            done -= 1
+        if done < 2:
+            continue
+        first = int(order[done - 1])
+        span = np.arange(first, i)
+        a = ((span - first + 1) / (i - first + 1))[:, None]
+        new = back.copy()
+        new.run(span, (1.0 - a) * Q[span] + a * back.q[span], chained=False, stop=False)
+        for j in span[~new.conv[span]].tolist():        # keep branch B where the blend did not converge
+            new.q[j], new.conv[j], new.perr[j], new.oerr[j] = back.q[j], True, back.perr[j], back.oerr[j]
+        lo = max(first - 1, 0)
+        if np.abs(np.diff(new.q[lo:i + 1], axis=0)).max() >= np.abs(np.diff(Q[lo:i + 1], axis=0)).max():
+            continue
+        for arr in ("q", "conv", "perr", "oerr", "iters"):
+            getattr(clip, arr)[span] = getattr(new, arr)[span]
+        smoothed += 1
+    return smoothed
 
 

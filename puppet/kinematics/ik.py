@@ -31,6 +31,8 @@ import numpy as np
 import numpy.typing as npt
 
 from puppet.errors import KinematicsError, UnknownNameError
+from puppet.kinematics.backend import BACKENDS
+from puppet.kinematics.backend import kernel as _kernel_for
 from puppet.kinematics.chain import Chain, forward_batch
 from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import _log3, rotation_log_batch
@@ -57,6 +59,8 @@ class IKOptions:
         seed: seed of the restart generator (results are deterministic for a given seed).
         locked: names of DoFs that keep their ``q0`` value; they are excluded from the solve (stored
             as a tuple; unknown names raise ``UnknownNameError`` in ``solve_ik``).
+        backend: ``"auto"`` (the compiled kernel when numba imports, unless ``PUPPET_IK_BACKEND=numpy``),
+            ``"numpy"`` (the pure-numpy reference) or ``"numba"`` (an error without numba).
     """
 
     weights: Mapping[str, float] | None = None
@@ -71,8 +75,11 @@ class IKOptions:
     rest: npt.ArrayLike | None = None
     seed: int = 0
     locked: Iterable[str] = ()
+    backend: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise KinematicsError(f"IK option backend: expected one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if isinstance(self.locked, (str, bytes)) or not isinstance(self.locked, Iterable):
             raise KinematicsError(f"IK option locked: expected an iterable of DoF names, got {self.locked!r}")
         locked = tuple(self.locked)
@@ -320,6 +327,33 @@ class _Static:
         self.g_zpo = np.stack(np.broadcast_arrays(g_z, g_p, g_o))            # (3, 2, t, 3, k): one gather
         self.g_axis = z_of(np.arange(3))                                     # (3, k)
         self.g_pos = fi[:, None] * 16 + np.arange(3)[None, :] * 4 + 3        # (t, 3)
+        self.wp_arr, self.wo_arr = wp.astype(float), wo.astype(float).reshape(-1)
+        self.kdata = _kernel_arrays(ch, pose, cols, self)
+
+
+def _kernel_arrays(ch: Chain, pose: np.ndarray, cols: np.ndarray | None, st: _Static) -> tuple[tuple, tuple, tuple]:
+    """The compiled kernel's view of a problem (see ``puppet/kinematics/_kernel.py``): (chain arrays,
+    Jacobian structure, solved-DoF arrays)."""
+    L = ch.n_links
+    parent = np.array([p for _, p in ch.order], dtype=np.int64)
+    lkind = np.array(ch.link_kind, dtype=np.int64)
+    lk = np.full(L, -1, dtype=np.int64)
+    lmult, loff = np.ones(L), np.zeros(L)
+    lk[ch.dof_links] = ch.link_k
+    lmult[ch.dof_links] = ch.link_mult
+    loff[ch.dof_links] = ch.link_off
+    col_of = np.full(ch.k, -1, dtype=np.int64)
+    solved = np.arange(ch.k) if cols is None else np.asarray(cols, dtype=np.int64)
+    col_of[solved] = np.arange(len(solved))
+    pslot = np.full(len(pose), -1, dtype=np.int64)
+    pslot[pose] = np.arange(int(pose.sum()))
+    chain = (parent, np.ascontiguousarray(ch.P), lkind, lk, lmult, loff)
+    structure = (ch.frame_index.astype(np.int64), pslot, ch.frame_index[pose].astype(np.int64),
+                 ch.dof_links.astype(np.int64), col_of[ch.link_k], ch.link_mult.astype(float),
+                 ch.link_rot.astype(np.bool_), np.ascontiguousarray(ch.link_mask, dtype=np.bool_))
+    solved_arrays = (solved.astype(np.int64), st.lo.astype(float), st.hi.astype(float),
+                     st.wrap.astype(np.bool_), st.pinned.astype(np.bool_))
+    return chain, structure, solved_arrays
 
 
 class _Attempt(NamedTuple):
@@ -369,9 +403,35 @@ class _Solver(_Static):
                 return chain_forward(full)
             self.forward = forward
         self.ptol, self.otol = opts.position_tolerance, opts.orientation_tolerance
-        if self.one_pose:                 # the fused residual's target, as plain floats
+        self.kernel = _kernel_for(opts.backend)
+        if self.kernel is not None:        # the compiled attempt (same algorithm, see _kernel.py)
+            self.attempt = self._attempt_compiled          # type: ignore[method-assign]
+            self.costs = self._costs_compiled              # type: ignore[method-assign]
+        elif self.one_pose:               # the fused residual's target, as plain floats
             self.goal = pb.rotations[0].ravel().tolist() + pb.positions[0].tolist()
             self.residual = self._residual_one_pose        # type: ignore[method-assign]
+
+    def _attempt_compiled(self, qk: np.ndarray, budget: int) -> _Attempt:
+        """``attempt`` in the compiled kernel."""
+        kch, kst, ksv = self.kdata
+        pb, opts = self.pb, self.opts
+        q = np.empty(len(qk))
+        W = np.empty((self.chain.n_links, 4, 4))
+        perr, oerr = np.empty(self.t), np.empty(self.n_pose)
+        assert self.kernel is not None
+        cost, it, ok = self.kernel.attempt(*kch, *kst, *ksv, self.rest, pb.positions, pb.rotations, self.wp_arr,
+                                           self.wo_arr, self.q_chain, qk, budget, self.ptol, self.otol,
+                                           float(opts.null_space_gain), _NULL_FAR, float(opts.max_step),
+                                           float(opts.damping), q, W, perr, oerr)
+        return _Attempt(q, W, cost, perr, oerr if self.n_pose else _NO_ERR, it, ok)
+
+    def _costs_compiled(self, Qk: np.ndarray) -> np.ndarray:
+        """``costs`` in the compiled kernel."""
+        kch, kst, ksv = self.kdata
+        pb = self.pb
+        assert self.kernel is not None
+        return self.kernel.costs(*kch, kst[0], kst[2], ksv[0], pb.positions, pb.rotations, self.wp_arr,
+                                 self.wo_arr, self.q_chain, np.ascontiguousarray(Qk))
 
     def _residual_one_pose(self, W: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
         """``residual`` for a single pose target, fused into plain-float arithmetic (one gather, one array)."""
