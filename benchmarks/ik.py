@@ -552,6 +552,16 @@ def real_ok(case: RealCase, q: np.ndarray, T: np.ndarray) -> bool:
     return inside and bool(np.linalg.norm(F[:3, 3] - T[:3, 3]) <= PTOL and rotation_angle(F[:3, :3], T[:3, :3]) <= OTOL)
 
 
+def _compiled() -> bool:
+    """True when solve_ik runs the compiled kernel by default (numba installed, not forced off)."""
+    from puppet.kinematics.backend import kernel
+    return kernel("auto") is not None
+
+
+def _backend(label: str) -> str:
+    return "numpy" if label.endswith("(numpy)") else "auto"
+
+
 def run_real(n: int, seed: int, only: str | None, skip: set[str]) -> list[tuple[str, str, dict[str, RealStats]]]:
     out = []
     for case in real_cases():
@@ -559,6 +569,8 @@ def run_real(n: int, seed: int, only: str | None, skip: set[str]) -> list[tuple[
             continue
         sk = case.skeleton
         solvers: dict[str, object] = {"puppet": None}
+        if _compiled():
+            solvers["puppet (numpy)"] = None          # the pure-numpy path in the same run
         for label, make in (("TRAC-IK", TracIk), ("placo", Placo), ("ikpy", IkpyUrdf)):
             if label.lower() in skip:
                 continue
@@ -576,6 +588,9 @@ def run_real(n: int, seed: int, only: str | None, skip: set[str]) -> list[tuple[
             q[idx] = random_q(sk, rng)[idx]
             near = sk.clip(q + np.where(np.isin(np.arange(sk.n), idx), rng.uniform(-0.05, 0.05, sk.n), 0.0))
             problems.append((sk.frame(q, case.tip), near))
+        for label in solvers:                           # (JIT-compile or load the kernel before timing)
+            if label.startswith("puppet"):
+                solve_ik(sk, {case.tip: problems[0][0]}, q0=sk.neutral(), backend=_backend(label))
         for mode in ("neutral seed", "tracking"):
             stats = {k: RealStats() for k in solvers}
             gc.collect()
@@ -587,8 +602,8 @@ def run_real(n: int, seed: int, only: str | None, skip: set[str]) -> list[tuple[
                             start = sk.neutral() if mode == "neutral seed" else near
                             it = None
                             t0 = time.perf_counter()
-                            if label == "puppet":
-                                res = solve_ik(sk, {case.tip: T}, q0=start)
+                            if label.startswith("puppet"):
+                                res = solve_ik(sk, {case.tip: T}, q0=start, backend=_backend(label))
                                 q, it = res.q, res.iterations
                             elif label == "placo":
                                 q, it = s.solve(T, start)  # type: ignore[attr-defined]
@@ -660,6 +675,13 @@ def run_clip(frames: int, repeats: int, seed: int) -> None:
         F = sk.fk(q)
         targets.append({e: (F[e].copy() if e == "head" else F[e][:3, 3].copy()) for e in effs})
     q0 = sk.clip(Q[0] + 0.05)
+    compiled = _compiled()
+    numpy_times: list[float] = []
+    numpy_ok, numpy_jump = 0, 0.0
+    t0 = time.perf_counter()
+    solve_ik_batch(sk, targets[:3], q0=q0)            # JIT-compile or load the kernel before timing
+    print(f"first solve_ik_batch call (kernel {'compiled' if compiled else 'off'}): "
+          f"{(time.perf_counter() - t0) * 1e3:.0f} ms")
     per_frame: list[float] = []
     seq_times, batch_times = [], []
     seq_ok = batch_ok = 0
@@ -685,6 +707,11 @@ def run_clip(frames: int, repeats: int, seed: int) -> None:
             t0 = time.perf_counter()
             b = solve_ik_batch(sk, targets, q0=q0)
             batch_times.append(time.perf_counter() - t0)
+            if compiled:
+                t0 = time.perf_counter()
+                bn = solve_ik_batch(sk, targets, q0=q0, backend="numpy")
+                numpy_times.append(time.perf_counter() - t0)
+                numpy_ok, numpy_jump = int(bn.converged.sum()), float(np.abs(np.diff(bn.q, axis=0)).max())
             batch_ok, fallbacks = int(b.converged.sum()), b.fallbacks
             jumps = (float(np.abs(np.diff(np.array(seq_q), axis=0)).max()), float(np.abs(np.diff(b.q, axis=0)).max()))
         finally:
@@ -699,6 +726,9 @@ def run_clip(frames: int, repeats: int, seed: int) -> None:
           f"| {jumps[0]:.2f} |")
     print(f"| solve_ik_batch | {batch_ok}/{frames} ({fallbacks} frames via solve_ik) | {min(batch_times) * 1e3:.1f}-"
           f"{max(batch_times) * 1e3:.1f} | {np.median(batch_times) * 1e3 / frames:.3f} (mean) | {jumps[1]:.2f} |")
+    if compiled:
+        print(f"| solve_ik_batch, numpy path | {numpy_ok}/{frames} | {min(numpy_times) * 1e3:.1f}-"
+              f"{max(numpy_times) * 1e3:.1f} | {np.median(numpy_times) * 1e3 / frames:.3f} (mean) | {numpy_jump:.2f} |")
     print(f"\n(the source clip's largest step: {np.abs(np.diff(Q, axis=0)).max():.3f} rad)")
     print(f"\n- [{'x' if np.median(pf) <= 0.5 else ' '}] marionette from the previous frame: median "
           f"{np.median(pf):.3f} ms <= 0.5 ms")
@@ -741,6 +771,9 @@ def main() -> int:
         print("pinocchio not installed: skipped", file=sys.stderr)
     import platform
     print(f"python {platform.python_version()}, numpy {np.__version__}", end="")
+    if _compiled():
+        import numba
+        print(f", numba {numba.__version__} (puppet = the compiled kernel)", end="")
     if use_ikpy:
         import ikpy
         print(f", ikpy {ikpy.__version__}", end="")

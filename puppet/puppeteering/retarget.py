@@ -738,6 +738,20 @@ def _locked_dofs(mmap: MocapMap, skeleton: Any) -> list[str]:
     return out
 
 
+def _clip_targets(targets: EffectorTargets) -> dict[str, np.ndarray]:
+    """``solve_ik_batch``'s layout: effector -> (frames, 3) positions [m] or (frames, 4, 4) poses."""
+    out: dict[str, np.ndarray] = {}
+    for name, pos in targets.positions.items():
+        rot = targets.orientations.get(name)
+        if rot is None:
+            out[name] = np.asarray(pos, float)
+        else:
+            poses = np.zeros((len(pos), 4, 4))
+            poses[:, :3, :3], poses[:, :3, 3], poses[:, 3, 3] = rot, pos, 1.0
+            out[name] = poses
+    return out
+
+
 def retarget_ik(clip: BvhClip, mmap: MocapMap, skeleton: Any, solve: IKSolver | None = None,
                 q0: np.ndarray | None = None,
                 **ik_options: Any) -> tuple[Trajectory, np.ndarray, EffectorTargets]:
@@ -750,7 +764,10 @@ def retarget_ik(clip: BvhClip, mmap: MocapMap, skeleton: Any, solve: IKSolver | 
 
     With a ``solve`` function (``solve_ik(skeleton, targets, q0=..., **options)`` returning ``q`` and
     ``position_error``), every frame is solved by it instead, warm-started from the last frame
-    (``weights`` and ``locked`` passed through).
+    (``weights`` and ``locked`` passed through). ``solve=solve_ik_batch`` solves the whole clip in one
+    call (``puppet.kinematics.solve_ik_batch``: each frame from the previous one's solution, the compiled
+    kernel when numba is installed); in mode ``hybrid``, whose locked trunk changes from frame to frame,
+    the frames are solved one by one by ``solve_ik`` instead.
 
     Returns:
         (trajectory, per-frame worst position error [m], the targets used).
@@ -782,6 +799,12 @@ def retarget_ik(clip: BvhClip, mmap: MocapMap, skeleton: Any, solve: IKSolver | 
         options.setdefault("weights", dict(mmap.weights))
     if locked:
         options.setdefault("locked", tuple(locked))
+    from puppet.kinematics import solve_ik, solve_ik_batch
+    if solve is solve_ik_batch:
+        if q_locked is None:
+            batch = solve_ik_batch(skeleton, _clip_targets(targets), q0=q, **options)
+            return Trajectory(tuple(skeleton.dof_names), clip.times(), batch.q), batch.position_error, targets
+        solve = solve_ik
     for i in range(clip.n_frames):
         frame_targets: dict[str, Any] = {name: pos[i] for name, pos in targets.positions.items()}
         for name, rot in targets.orientations.items():
