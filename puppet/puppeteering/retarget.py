@@ -813,10 +813,10 @@ def retarget_ik(clip: BvhClip, mmap: MocapMap, skeleton: Any, solve: IKSolver | 
             frame_targets[name] = pose
         if q_locked is not None:
             q[[skeleton.index(d) for d in locked]] = q_locked[i, [skeleton.index(d) for d in locked]]
-        result = solve(skeleton, frame_targets, q0=q, **options)
-        q = np.asarray(result.q, float)
+        solved = solve(skeleton, frame_targets, q0=q, **options)
+        q = np.asarray(solved.q, float)
         out[i] = q
-        errors[i] = float(np.max(np.atleast_1d(result.position_error)))
+        errors[i] = float(np.max(np.atleast_1d(solved.position_error)))
     return Trajectory(tuple(skeleton.dof_names), clip.times(), out), errors, targets
 
 
