@@ -1,7 +1,8 @@
 """Which IK kernel runs: the compiled one (numba, the ``fast`` extra) or the pure-numpy reference.
 
 ``"auto"`` (the default of the ``backend`` IK option) picks numba when it imports, unless the environment
-variable ``PUPPET_IK_BACKEND=numpy`` forces the numpy path; ``"numpy"`` and ``"numba"`` ask for one.
+variable ``PUPPET_IK_BACKEND=numpy`` (read on the first IK call) forces the numpy path; ``"numpy"`` and
+``"numba"`` ask for one.
 numba is imported on the first solve that wants it, not when puppet is imported; its functions compile on
 their first call and are cached on disk (see docs/kinematics.md for what that costs).
 """
@@ -37,7 +38,9 @@ def kernel(choice: str = "auto") -> ModuleType | None:
         KinematicsError: an unknown choice (``PUPPET_IK_BACKEND`` included), or ``"numba"`` without numba.
     """
     if choice == "auto":
-        env = os.environ.get(ENV_VAR, "").strip().lower()
+        env = _state.get("env")
+        if not isinstance(env, str):           # read once (an environment lookup costs microseconds per call)
+            env = _state["env"] = os.environ.get(ENV_VAR, "").strip().lower()
         if env in ("", "auto"):
             return _load()
         if env not in BACKENDS:
@@ -52,6 +55,11 @@ def kernel(choice: str = "auto") -> ModuleType | None:
                                   "install the fast extra (pip install 'puppet[fast]') or use backend='numpy'")
         return k
     raise KinematicsError(f"IK option backend: expected one of {', '.join(BACKENDS)}, got {choice!r}")
+
+
+def reread_environment() -> None:
+    """Read ``PUPPET_IK_BACKEND`` again on the next call (it is read once, on the first IK call)."""
+    _state.pop("env", None)
 
 
 def available() -> bool:

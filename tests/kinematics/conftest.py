@@ -20,4 +20,6 @@ def ik_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch):
     path = getattr(request, "param", None)
     if path is not None:
         monkeypatch.setenv(backend.ENV_VAR, path)
-    return path
+    backend.reread_environment()
+    yield path
+    backend.reread_environment()

@@ -149,12 +149,15 @@ def test_backend_option_and_environment(monkeypatch) -> None:
     with pytest.raises(KinematicsError, match="backend: expected one of auto, numpy, numba"):
         solve_ik(sk, tg, backend="fortran")
     monkeypatch.setenv(backend.ENV_VAR, "numpy")
+    backend.reread_environment()
     assert backend.kernel("auto") is None
     assert backend.kernel("numba") is kernel
     monkeypatch.setenv(backend.ENV_VAR, "cuda")
+    backend.reread_environment()
     with pytest.raises(KinematicsError, match="PUPPET_IK_BACKEND='cuda': expected one of auto, numpy, numba"):
         solve_ik(sk, tg)
     monkeypatch.delenv(backend.ENV_VAR)
+    backend.reread_environment()
     assert backend.kernel("auto") is kernel
     assert backend.kernel("numpy") is None
 
