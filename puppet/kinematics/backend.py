@@ -65,3 +65,25 @@ def reread_environment() -> None:
 def available() -> bool:
     """True when the compiled kernel imports."""
     return _load() is not None
+
+
+def warm_up(choice: str = "auto") -> float:
+    """Load (or compile, on a machine's first run) the kernel now; returns the seconds it took.
+
+    Call it before a real-time loop that solves IK: the first compiled solve of a process otherwise pays
+    numba's import and the kernel's load (about a second; tens of seconds to compile with no disk cache)
+    inside the loop. Does nothing (0.0) on the numpy path.
+    """
+    import time
+    t0 = time.perf_counter()
+    if kernel(choice) is None:
+        return 0.0
+    import numpy as np
+
+    from puppet.kinematics.examples import panda_arm
+    from puppet.kinematics.ik import solve_ik
+    sk = panda_arm()
+    far = np.eye(4)
+    far[:3, 3] = (5.0, 0.0, 0.0)                  # out of reach: one attempt, one restart (both kernels)
+    solve_ik(sk, {"hand": far}, restarts=1, max_iterations=3, backend=choice)
+    return time.perf_counter() - t0

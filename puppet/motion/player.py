@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from puppet.kinematics import IKResult, Skeleton, solve_ik
+from puppet.kinematics.backend import warm_up
 from puppet.kinematics.transforms import make_transform
 from puppet.motion.chains import chain_dofs
 from puppet.motion.timeline import EffectorTarget, Timeline
@@ -59,6 +60,8 @@ class Player:
         self._pose_cache: dict[str, np.ndarray] = {}
         self._sets: dict[int, float] = {}
         self._chains: dict[tuple[str, ...], np.ndarray] = {}
+        if timeline.effectors:           # IK ahead: load the compiled IK kernel now, not in the first frame
+            warm_up(str(self.ik_options.get("backend", "auto")))
 
     # -- State protocol used by the tracks ---------------------------------------------------------
     def joint_value(self, index: int) -> float:
