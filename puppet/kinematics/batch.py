@@ -1,26 +1,24 @@
 """Batched IK for whole clips: ``solve_ik_batch(skeleton, targets_per_frame, q0=None, **options)``.
 
-Many frames of the same targets (same frames, kinds and weights) are solved together, vectorised across
-frames, each frame warm-started from an already solved frame nearby in time:
+Many frames of the same targets (same frames, kinds and weights). Frame 0 is solved by ``solve_ik`` from
+``q0``; then, with the compiled kernel (``puppet.kinematics.backend``):
 
-1. Frame 0 is solved by ``solve_ik`` from ``q0``, then every ``_COARSE``-th frame (32) by ``solve_ik``
-   from the solution 32 frames before it (restarts and all: these are the far jumps).
-2. Then in levels of halving stride ``s`` = 16, 8, 4, 2, 1: every frame ``i = (2m + 1) s`` starts from the
-   mean of its neighbours ``i - s`` and ``i + s`` (both solved in earlier levels; the left one alone at
-   the end of the clip). The last level (half of the frames) starts one frame away from both sides.
-   Every level is one vectorised Levenberg-Marquardt loop over its frames (below).
-3. Frames that a level leaves unconverged (at most 5 % of them after 3 iterations, or those out of
-   restarts) are handed to ``solve_ik`` from their best attempt, so success is that of ``solve_ik``.
+* frame after frame, each one ``solve_ik`` attempt from the previous frame's solution, the whole clip in
+  one kernel call (``_kernel.frames``); a frame that attempt leaves unconverged goes to ``solve_ik`` with
+  its restarts and the clip goes on from it (``_solve_compiled``).
 
-The vectorised loop (per frame, all frames at once): weighted residual and Jacobian as in ``solve_ik``
-(positions ``w (p* - p)``, orientations ``w * orientation_weight * log(R* R^T)``); step
-``dq = (J^T J + mu I)^-1 J^T e`` with ``mu = lambda^2 * trace(J^T J) / k`` (k x k normal equations, k =
-the DoFs that move the targets, one batched LAPACK solve), DoFs on a limit whose descent points outwards
-left out, at most ``max_step`` per DoF, clipped into the limits; a frame's step is kept if its weighted
-error decreased (lambda shrinks 3x), else lambda grows 4x and the frame retries; a stalled frame restarts
-from random values of the DoFs of its missed targets. Frames leave the loop as they converge. No
-null-space term: the damped steps from a two-sided seed stay close to both neighbours (the clip stays
-continuous), which is what a clip wants.
+On the numpy path (``_solve_levels``):
+
+1. every ``_COARSE``-th frame (32) by ``solve_ik`` from the solution 32 frames before it;
+2. in levels of halving stride ``s`` = 16, 8, 4, 2, 1: every frame ``i = (2m + 1) s`` from the mean of its
+   neighbours ``i - s`` and ``i + s`` (the left one alone at the end of the clip), every level one
+   vectorised Levenberg-Marquardt loop over its frames (``_Batch.solve``: residuals and Jacobians as in
+   ``solve_ik``, ``dq = (J^T J + mu I)^-1 J^T e`` batched, active set at the limits, at most ``max_step``
+   per DoF, restarts of stalled frames for the DoFs of their missed targets, no null-space term);
+3. frames a level leaves unconverged go to ``solve_ik`` from their best attempt.
+
+On both paths a branch switch (a jump between two converged frames) is then spread over the frames before
+it (``_smooth_switches``).
 """
 from __future__ import annotations
 
