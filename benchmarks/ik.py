@@ -757,6 +757,9 @@ def main() -> int:
     if args.step == "svd":
         import puppet.kinematics.ik as ik_module
         ik_module._STEP = ik_module._SvdStep
+        if _compiled():
+            print("--step svd changes the numpy path only; the compiled kernel has one step (set "
+                  "PUPPET_IK_BACKEND=numpy to measure the SVD form)", file=sys.stderr)
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} (1/5/15 min)")
     use_ikpy = use_pin = False
     try:
