@@ -72,11 +72,13 @@ def warm_up(choice: str = "auto") -> float:
 
     Call it before a real-time loop that solves IK: the first compiled solve of a process otherwise pays
     numba's import and the kernel's load (about a second; tens of seconds to compile with no disk cache)
-    inside the loop. Does nothing (0.0) on the numpy path.
+    inside the loop. Does nothing (0.0) on the numpy path or when already done. ``compile_script`` calls it
+    for scripts with IK targets (before ``puppet run`` connects), the motion ``Player`` too.
     """
     import time
     t0 = time.perf_counter()
-    if kernel(choice) is None:
+    k = kernel(choice)
+    if k is None or _state.get("warm") is k:
         return 0.0
     import numpy as np
 
@@ -86,4 +88,5 @@ def warm_up(choice: str = "auto") -> float:
     far = np.eye(4)
     far[:3, 3] = (5.0, 0.0, 0.0)                  # out of reach: one attempt, one restart (both kernels)
     solve_ik(sk, {"hand": far}, restarts=1, max_iterations=3, backend=choice)
+    _state["warm"] = k
     return time.perf_counter() - t0

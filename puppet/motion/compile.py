@@ -15,6 +15,7 @@ import numpy as np
 
 from puppet import limits
 from puppet.errors import ScriptError
+from puppet.kinematics.backend import warm_up
 from puppet.kinematics.transforms import rpy_to_matrix
 from puppet.motion.chains import chain_dofs
 from puppet.motion.script import (HoldStep, IkStep, JointsStep, KeySpec, PoseStep, Script, StepSpec, TargetSpec,
@@ -152,7 +153,10 @@ def compile_script(script: Script, rig: Rig) -> Timeline:
         duration = max(ends)
     check_frames(float(duration), script.rate, str(script.path),
                  "duration" if script.duration is not None else _longest(script, tracks))
-    return Timeline(script.name, script.rate, float(duration), tracks, list(rig.skeleton.dof_names))
+    timeline = Timeline(script.name, script.rate, float(duration), tracks, list(rig.skeleton.dof_names))
+    if timeline.effectors:       # IK ahead: load the compiled IK kernel now, before a rig goes live
+        warm_up()
+    return timeline
 
 
 def _longest(script: Script, tracks: list[Track]) -> str:
