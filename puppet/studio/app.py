@@ -111,15 +111,21 @@ class Studio:
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
         """Start viser (behind the token gate when there is a token), the control loop and the publisher."""
+        import contextlib
+        import io
+
         import viser
 
-        if self.token:
-            self.server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
-            self.gate = TokenGate(self.host, self.http_port, self.server.get_port(), self.token)
-            self.gate.start()
-        else:
-            self.server = viser.ViserServer(host=self.host, port=self.http_port, verbose=False)
-        self.server.gui.configure_theme(control_width="large", show_logo=False)
+        with contextlib.redirect_stdout(io.StringIO()):      # viser prints its own (inner) address: ours is `url`
+            if self.token:
+                self.server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+                self.gate = TokenGate(self.host, self.http_port, self.server.get_port(), self.token)
+                self.gate.start()
+            else:
+                self.server = viser.ViserServer(host=self.host, port=self.http_port or _free_port(), verbose=False)
+        # no public share tunnel: the page would let anyone on the internet move the puppet
+        self.server.request_share_url = lambda *a, **k: None
+        self.server.gui.configure_theme(control_width="large", show_logo=False, show_share_button=False)
         self.scene = RigScene(self.server, self.rig)
         for e, h in self.scene.handles.items():
             h.on_update(self._drag_cb(e))
