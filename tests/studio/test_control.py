@@ -151,3 +151,17 @@ def test_torque_off_goes_limp_and_on_holds_where_it_is(planar):
     wait_until(lambda: loop.snapshot().state == "streaming", what="torque back on")
     wait_until(lambda: loop.snapshot().frames > 0, what="frames")
     assert abs(live.limits["j1"].to_ticks(loop.snapshot().targets["j1"]) - moved) <= 3   # holds where it is
+
+
+def test_an_effector_drag_solves_ik_and_the_servos_follow(planar):
+    rig, live, loop = planar
+    sim = live.simulator["main"]
+    target = [8.0, 4.0, 0.0]                        # reachable by the 5-4-2 chain from (0, 6)
+    assert loop.drag_effector("tip", target)
+    q = loop.target_q()
+    assert rig.skeleton.frame(q, "tip")[:3, 3] == pytest.approx(target, abs=1e-3)
+    ticks = {s.id: live.limits[s.dof].to_ticks(loop.snapshot().targets[s.dof]) for s in rig.servos.values()}
+    wait_until(lambda: all(abs(sim.servo(i).position - t) <= 3 for i, t in ticks.items()), timeout=15,
+               what="the servos at the IK solution")
+    with pytest.raises(UnknownNameError):
+        loop.drag_effector("hand", target)
