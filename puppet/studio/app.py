@@ -106,6 +106,7 @@ class Studio:
         self.scene: RigScene | None = None
         self.gate: TokenGate | None = None
         self.view_updates = 0
+        self._drawn_version = -1
         self.messages: list[str] = []
 
     # ------------------------------------------------------------------ lifecycle
@@ -373,7 +374,11 @@ class Studio:
         goals = start_q(self.rig, {**snap.present, **snap.goals}) if snap.goals else None
         any_all = any(p.arcs_all.value for p in list(self._panels.values()) if p.arcs_all is not None)
         arcs = list(self.dofs) if any_all else ([self._arc_dof] if self._arc_dof else [])
-        self.scene.draw(present, goals, arcs, start_q(self.rig, {**snap.present, **snap.targets}))
+        target = None
+        if snap.targets_version != self._drawn_version or self.scene.dragging:
+            target = start_q(self.rig, {**snap.present, **snap.targets})   # the drag handles follow the targets
+            self._drawn_version = snap.targets_version
+        self.scene.draw(present, goals, arcs, target)
         self.view_updates += 1
 
     def _refresh_panels(self, snap: Snapshot) -> None:

@@ -18,8 +18,8 @@ BONE_COLOR = (40, 40, 48)
 GHOST_COLOR = (80, 160, 255)
 EFFECTOR_COLOR = (255, 140, 0)
 ARC_COLOR = (220, 50, 160)
-#: the ghost shows when some joint's goal differs from its present position by more than this [rad or m]
-GHOST_THRESHOLD = math.radians(1.0)
+#: a bone's goal ghost shows when an end of it is this far (a fraction of the rig's size) from where it is
+GHOST_DISTANCE = 0.01
 #: points per limit arc
 ARC_POINTS = 48
 
@@ -78,6 +78,13 @@ class RigGeometry:
         """Bone segments (n, 2, 3) [m]."""
         return np.array([[T[a][:3, 3], T[b][:3, 3]] for a, b in self.bones], dtype=np.float32).reshape(-1, 2, 3)
 
+    def ghost_segments(self, present: np.ndarray, goal_q: np.ndarray) -> np.ndarray:
+        """The bones (k, 2, 3) [m] at the goals that are away from the present bones ``present`` (an end more
+        than ``GHOST_DISTANCE`` of the rig's size apart): the ghost of where the goals are."""
+        goal = self.segments(self.frames(goal_q))
+        far = np.linalg.norm(goal - present, axis=2).max(axis=1) > GHOST_DISTANCE * self.size
+        return goal[far]
+
     def limit_arc(self, dof: str, q: np.ndarray) -> np.ndarray:
         """The limits of ``dof`` as a polyline (n, 3) [m]: for a rotation, the arc its child bone would sweep
         from the lower to the upper limit (radius: the bone, or a tenth of the rig); for a translation, the
@@ -109,6 +116,11 @@ class RigGeometry:
         hi = hi if math.isfinite(hi) else math.pi
         angles = np.linspace(lo - value, hi - value, ARC_POINTS)
         return np.array([T[:3, 3] + _axis_angle(axis, a) @ ref for a in angles], dtype=np.float32)
+
+
+def _colors(rgb: tuple[int, int, int], n: int) -> np.ndarray:
+    """One colour for ``n`` segments, as viser wants it: (n, 2, 3) uint8."""
+    return np.tile(np.array(rgb, dtype=np.uint8), (n, 2, 1))
 
 
 def polyline_segments(points: np.ndarray) -> np.ndarray:
@@ -154,21 +166,23 @@ class RigScene:
         """Redraw from present positions (and the goals' ghost when they differ); move the drag handles to
         where the targets put the effectors (not while a handle is being dragged)."""
         T = self.geo.frames(present_q)
+        self.bones_now = self.geo.segments(T)
         with self.server.atomic():
-            self.bones.points = self.geo.segments(T)
+            self.bones.points = self.bones_now
             names = self.geo.joints
             self.axes.batched_positions = np.array([T[n][:3, 3] for n in names], dtype=np.float32)
             self.axes.batched_wxyzs = quat_wxyz(np.array([T[n][:3, :3] for n in names])).astype(np.float32)
             for e, h in self.effectors.items():
                 h.position = tuple(float(x) for x in T[e][:3, 3])
-            if goal_q is not None and float(np.max(np.abs(goal_q - present_q), initial=0.0)) > GHOST_THRESHOLD:
-                self.ghost.points = self.geo.segments(self.geo.frames(goal_q))
-                self.ghost.visible = True
-            else:
-                self.ghost.visible = False
+            ghost = self.geo.ghost_segments(self.bones_now, goal_q) if goal_q is not None else None
+            if ghost is not None and len(ghost):
+                self.ghost.points = ghost
+                self.ghost.colors = _colors(GHOST_COLOR, len(ghost))
+            self.ghost.visible = ghost is not None and len(ghost) > 0
             arcs = [polyline_segments(self.geo.limit_arc(d, present_q)) for d in arc_dofs]
             if arcs:
                 self.arcs.points = np.concatenate(arcs)
+                self.arcs.colors = _colors(ARC_COLOR, len(self.arcs.points))
             self.arcs.visible = bool(arcs)
             if target_q is not None:
                 Tt = self.geo.frames(target_q)

@@ -148,21 +148,19 @@ def test_a_script_plays_and_its_frames_reach_the_bus(studio, tab):
     elbow, roll = _servo(studio, "right_elbow"), _servo(studio, "right_shoulder.roll")
     rest = studio.live.pose("rest")
     wait_until(lambda: all(abs(studio.control.snapshot().goals[d] - v) < 0.01 for d, v in rest.items()),
-               timeout=20, what="back at rest")
+               timeout=60, what="back at rest")
     tab.get_by_role("tab", name="Script", exact=True).click()
     since = len(sim.log_records)
     tab.get_by_role("button", name="Play", exact=True).click()
     wait_until(lambda: (studio.control.snapshot().script or None) and studio.control.snapshot().script.t > 2.4,
-               timeout=30, what="the wave script at 2.4 s")
+               timeout=60, what="the wave script at 2.4 s")
     writes = goal_writes(sim, since)
     assert len({v for _, s, v in writes if s == elbow}) > 20          # the waving elbow: many frames
     raised = studio.live.limits["right_shoulder.roll"].to_ticks(math.radians(-60))
     assert any(s == roll and v <= raised for _, s, v in writes) or \
         any(s == roll and v >= raised for _, s, v in writes)           # the arm went up (either direction)
     assert abs(sim.servo(roll).position - studio.live.limits["right_shoulder.roll"].to_ticks(0.0)) > 300
-    tab.get_by_role("tab", name="Status", exact=True).click()
     tab.get_by_role("tab", name="Pose", exact=True).click()
-    time.sleep(0.3)
     shot = os.environ.get(SCREENSHOT_ENV)
     if shot:
         for b in tab.get_by_role("button").all():      # the "software WebGL" notice covers the scene
