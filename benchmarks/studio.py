@@ -53,7 +53,7 @@ class Probe:
         self.bus: list[float] = []
         self.bus_wall: list[float] = []
         self._last: int | None = None
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         control = studio.control
         orig_set = control.set_targets
 
@@ -62,6 +62,7 @@ class Probe:
                 with self._lock:
                     self.cb.append(time.perf_counter())
                     self.cb_wall.append(time.time())
+                    self._lock.notify_all()
             return orig_set(q, from_slider=from_slider)
 
         control.set_targets = set_targets  # type: ignore[method-assign]
@@ -75,6 +76,7 @@ class Probe:
                     with self._lock:
                         self.bus.append(time.perf_counter())
                         self.bus_wall.append(time.time())
+                        self._lock.notify_all()
                 self._last = v
             return orig_write(register, values)
 
@@ -82,13 +84,15 @@ class Probe:
 
     def first_after(self, times: list[float], t: float, timeout: float = 2.0) -> float | None:
         end = time.perf_counter() + timeout
-        while time.perf_counter() < end:
-            with self._lock:
+        with self._lock:                      # woken by the hooks: no polling that competes for the GIL
+            while True:
                 later = [x for x in times if x >= t]
-            if later:
-                return later[0]
-            time.sleep(0.001)
-        return None
+                if later:
+                    return later[0]
+                left = end - time.perf_counter()
+                if left <= 0:
+                    return None
+                self._lock.wait(left)
 
 
 def pct(xs: list[float], p: float) -> float:
