@@ -160,12 +160,17 @@ def test_a_script_plays_and_its_frames_reach_the_bus(studio, tab):
     assert any(s == roll and v <= raised for _, s, v in writes) or \
         any(s == roll and v >= raised for _, s, v in writes)           # the arm went up (either direction)
     assert abs(sim.servo(roll).position - studio.live.limits["right_shoulder.roll"].to_ticks(0.0)) > 300
-    tab.get_by_role("tab", name="Pose", exact=True).click()
     shot = os.environ.get(SCREENSHOT_ENV)
-    if shot:
-        for b in tab.get_by_role("button").all():      # the "software WebGL" notice covers the scene
-            if b.get_attribute("class") and "CloseButton" in (b.get_attribute("class") or ""):
-                b.click()
+    if shot:                                            # paused mid-wave, so the (software) view catches up
+        tab.get_by_role("button", name="Pause", exact=True).click()
+        tab.get_by_role("tab", name="Pose", exact=True).click()
+        close = tab.locator(".mantine-Notification-root button[class*='CloseButton']")
+        for k in range(close.count()):                  # the "software WebGL" notice covers the scene
+            try:
+                close.nth(k).click(timeout=3000)
+            except Exception:  # noqa: BLE001 - cosmetic: the notice may have closed itself
+                pass
+        time.sleep(2.0)
         Path(shot).parent.mkdir(parents=True, exist_ok=True)
         tab.screenshot(path=shot)
     tab.screenshot(path=str(Path(studio.control._record_dir) / "studio.png"))
