@@ -143,7 +143,7 @@ def test_the_emergency_stop_stops_the_servos(studio, tab):
     tab.get_by_role("button", name="rest", exact=True).click()
 
 
-def test_a_script_plays_and_its_frames_reach_the_bus(studio, tab):
+def test_a_script_plays_and_its_frames_reach_the_bus(studio, tab, tmp_path):
     sim = _sim(studio)
     elbow, roll = _servo(studio, "right_elbow"), _servo(studio, "right_shoulder.roll")
     rest = studio.live.pose("rest")
@@ -156,10 +156,11 @@ def test_a_script_plays_and_its_frames_reach_the_bus(studio, tab):
                timeout=60, what="the wave script at 2.4 s")
     writes = goal_writes(sim, since)
     assert len({v for _, s, v in writes if s == elbow}) > 20          # the waving elbow: many frames
-    raised = studio.live.limits["right_shoulder.roll"].to_ticks(math.radians(-60))
-    assert any(s == roll and v <= raised for _, s, v in writes) or \
-        any(s == roll and v >= raised for _, s, v in writes)           # the arm went up (either direction)
-    assert abs(sim.servo(roll).position - studio.live.limits["right_shoulder.roll"].to_ticks(0.0)) > 300
+    lim = studio.live.limits["right_shoulder.roll"]
+    rest_tick = lim.to_ticks(rest["right_shoulder.roll"])
+    sixty = abs(lim.to_ticks(rest["right_shoulder.roll"] - math.radians(60)) - rest_tick)
+    assert max(abs(v - rest_tick) for _, s, v in writes if s == roll) >= sixty     # the arm went up (-80°)
+    assert abs(sim.servo(roll).position - rest_tick) >= sixty
     shot = os.environ.get(SCREENSHOT_ENV)
     if shot:                                            # paused mid-wave, so the (software) view catches up
         tab.get_by_role("button", name="Pause", exact=True).click()
@@ -173,7 +174,7 @@ def test_a_script_plays_and_its_frames_reach_the_bus(studio, tab):
         time.sleep(2.0)
         Path(shot).parent.mkdir(parents=True, exist_ok=True)
         tab.screenshot(path=shot)
-    tab.screenshot(path=str(Path(studio.control._record_dir) / "studio.png"))
+    tab.screenshot(path=str(tmp_path / "studio.png"))
 
 
 def test_closing_the_tab_leaves_the_rig_holding(studio, tab):
