@@ -385,8 +385,9 @@ class ControlLoop:
                     return
                 action = self._actions.popleft()
             if action == "release" and self.live.safety.engaged:
-                self.live.release()
+                self.live.release()               # re-arms every servo: torque on, ramping from where it is
                 self._estop_requested = False
+                self._limp = False
             elif action == "torque_off":
                 with self._lock:
                     self._pause_script()

@@ -12,6 +12,7 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
 from browser import CHROMIUM_FLAGS, chromium_path, number_box, slider
 from studio_helpers import RIGS, SCRIPTS, goal_writes, wait_until
@@ -83,9 +84,9 @@ def test_page_loads_and_the_canvas_draws_the_rig(studio, tab):
     canvas = tab.locator("canvas").first
     box = canvas.bounding_box()
     assert box is not None and box["width"] > 300 and box["height"] > 300
-    img = Image.open(io.BytesIO(tab.screenshot(clip=box))).convert("RGB")
+    img = np.asarray(Image.open(io.BytesIO(tab.screenshot(clip=box))).convert("RGB"))
     # the bones are drawn dark grey on a white background: a rendered rig has many dark pixels
-    dark = sum(1 for px in list(img.getdata()) if max(px) < 110)
+    dark = int((img.max(axis=2) < 110).sum())
     assert dark > 200, f"only {dark} dark pixels: the 3D view did not draw the rig"
     assert tab.get_by_role("button", name="EMERGENCY STOP", exact=True).is_visible()
     assert tab.get_by_role("tab", name="Script", exact=True).is_visible()
