@@ -5,9 +5,13 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from puppet.cli.common import PORT_HELP, add_drive_args, finish, port_arg
 from puppet.errors import ConfigError
+
+if TYPE_CHECKING:
+    from puppet.rig.model import Rig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("studio", help="serve a live 3D view and controls of the rig in a browser")
     p.add_argument("rig", help="rig file")
     p.add_argument("--port", help=PORT_HELP)
-    p.add_argument("--script", help="script to load in the script panel (its folder's scripts are offered too)")
+    p.add_argument("--script", help="script to load in the script panel (default: the rig's shortest script); "
+                   "its folder's scripts are offered too")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine "
                    "only; another address lets anyone on that network move the puppet)")
     p.add_argument("--http-port", type=int, default=8080, help="port of the page (default 8080)")
@@ -50,6 +55,20 @@ def _scripts_for(rig_path: Path, script: Path | None) -> list[Path]:
     return found
 
 
+def _quickest(scripts: list[Path], rig: "Rig") -> Path | None:
+    """The shortest of ``scripts`` (the quickest demo: wave for the marionette), loaded when no --script
+    is given; None when the rig has none."""
+    from puppet.errors import PuppetError
+    from puppet.motion import load_timeline
+    durations: list[tuple[float, str, Path]] = []
+    for f in scripts:
+        try:
+            durations.append((load_timeline(f, rig)[0].duration, f.name, f))
+        except PuppetError:
+            continue
+    return min(durations)[2] if durations else None
+
+
 def cmd_studio(args: argparse.Namespace) -> int:
     try:
         import viser  # noqa: F401
@@ -71,6 +90,9 @@ def cmd_studio(args: argparse.Namespace) -> int:
     script = Path(args.script) if args.script else None
     if script is not None:
         load_timeline(script, rig)              # a bad script is refused before anything connects
+    offered = _scripts_for(Path(args.rig), script)
+    if script is None:
+        script = _quickest(offered, rig)
     warning = host_warning(args.host)
     if warning:
         print(warning, file=sys.stderr, flush=True)
@@ -81,7 +103,7 @@ def cmd_studio(args: argparse.Namespace) -> int:
         for d in live.diagnostics:
             print(f"warning: {d}", file=sys.stderr)
         studio = Studio(live, rig, host=args.host, http_port=args.http_port, token=args.token, rate=args.rate,
-                        scripts=_scripts_for(Path(args.rig), script), script=script, record_dir=args.record_dir)
+                        scripts=offered, script=script, record_dir=args.record_dir)
         try:
             try:
                 studio.start()

@@ -58,3 +58,13 @@ def test_sigterm_runs_the_exit_sequence(tmp_path):
     off = {int(k) for r in records[last_goal:] if r.get("register") == "torque_enable"
            for k, v in (r.get("values") or {}).items() if v == 0}
     assert off == {1, 2, 3}                      # the exit sequence: every servo limp after the last goal
+
+
+def test_without_script_the_rigs_shortest_script_is_loaded():
+    from puppet.cli.studio_command import _quickest, _scripts_for
+    from puppet.rig.loader import load_rig
+    rig_path = RIGS / "marionette.yaml"
+    offered = _scripts_for(rig_path, None)
+    assert {p.name for p in offered} >= {"wave.yaml", "marionette_routine.yaml"}
+    assert _quickest(offered, load_rig(rig_path)).name == "wave.yaml"
+    assert _quickest([], load_rig(rig_path)) is None
