@@ -86,7 +86,7 @@ class RangeRecorder:
     def proposed_limits(self, dof: str, direction: int) -> tuple[float, float]:
         """Limits proposed from the measured range: ``LIMIT_MARGIN`` inside it [rad or m]."""
         lo, hi = self.joint_range(dof, direction)
-        kinds = {x.name: x.kind for x in self.rig.skeleton.dofs}
+        kinds = {x.name: x.kind for x in self.rig.skeleton.all_dofs}
         margin = LIMIT_MARGIN if kinds.get(dof) != "translation" else LIMIT_MARGIN / 1000.0
         if hi - lo <= 2 * margin:
             return lo, hi
@@ -109,8 +109,8 @@ class CalibrationResult:
 
 
 def _travel(rig: "Rig", dof: str) -> tuple[float, float]:
-    i = list(rig.skeleton.dof_names).index(dof)
-    return float(rig.skeleton.lower[i]), float(rig.skeleton.upper[i])
+    """A servo DoF's travel [rad or m]: its own limits (a mimic follower's joint limits too)."""
+    return rig.dof_limits(dof)
 
 
 def recentre(mapping: JointMapping, lower: float, upper: float, offset_range: int | None) -> int | None:

@@ -111,13 +111,14 @@ def make_limit(name: str, mapping: JointMapping, lower: float, upper: float,
 
 
 def limits_from_rig(rig: "Rig") -> dict[str, DofLimit]:
-    """The ``DofLimit`` of every servo-driven DoF of a rig (skeleton limits, servo range, safety rates)."""
-    sk = rig.skeleton
-    index = {n: i for i, n in enumerate(sk.dof_names)}
+    """The ``DofLimit`` of every servo-driven DoF of a rig (the DoF's own limits, servo range, safety rates).
+
+    A mimic (follower) DoF with a servo gets its own envelope: its joint's limits and its own
+    ``max_velocity``/``max_acceleration``; the runtime gives it ``multiplier * leader + offset`` as target."""
     out = {}
     for dof, servo in rig.servos.items():
-        i = index[dof]
-        out[dof] = make_limit(dof, servo.mapping, float(sk.lower[i]), float(sk.upper[i]),
+        lo, hi = rig.dof_limits(dof)
+        out[dof] = make_limit(dof, servo.mapping, lo, hi,
                               float(rig.safety.max_velocity.get(dof, math.inf)),
                               float(rig.safety.max_acceleration.get(dof, math.inf)))
     return out

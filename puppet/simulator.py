@@ -56,13 +56,12 @@ def sim_servos(rig: "Rig", bus: str) -> list[tuple[str, int]]:
 def neutral_ticks(rig: "Rig", bus: str) -> dict[int, int]:
     """Servo ID -> the tick where a simulated servo's shaft starts: the rig's rest pose, clamped into the
     servo's range (so a simulated puppet starts where a real one would usually hang)."""
-    index = {n: i for i, n in enumerate(rig.skeleton.dof_names)}
-    q = rig.rest()
-    lower, upper = rig.skeleton.lower, rig.skeleton.upper
+    rest = dict(zip(rig.skeleton.dof_names, map(float, rig.rest())))
+    values = rig.servo_values(rest)             # a mimic (follower) DoF's servo: multiplier * leader + offset
     out = {}
     for s in rig.servos_on(bus):
-        i = index[s.dof]
-        v = min(max(float(q[i]), float(lower[i])), float(upper[i]))
+        lo, hi = rig.dof_limits(s.dof)
+        v = min(max(values[s.dof], lo), hi)
         out[s.id] = s.mapping.clamp_ticks(s.mapping.to_ticks(v))
     return out
 

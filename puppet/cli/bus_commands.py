@@ -136,7 +136,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     rig = _load(args.rig)
     live = connect(rig, port_arg(args.port))
     interactive = sys.stdout.isatty() and not args.count
-    kinds = {d.name: d.kind for d in rig.skeleton.dofs}
+    kinds = {d.name: d.kind for d in rig.skeleton.all_dofs}       # a mimic follower's servo too
     n = 0
     try:
         _print_diagnostics(live)

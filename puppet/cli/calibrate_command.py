@@ -28,7 +28,7 @@ def _ask(prompt: str) -> str | None:
 
 
 def _unit(rig: Any, dof: str) -> tuple[str, float]:
-    kinds = {d.name: d.kind for d in rig.skeleton.dofs}
+    kinds = {d.name: d.kind for d in rig.skeleton.all_dofs}       # a mimic follower's servo too
     return ("m", 1.0) if kinds[dof] == "translation" else ("deg", 180.0 / math.pi)
 
 
@@ -38,10 +38,9 @@ def zero_sentences(rig: Any, dofs: list[str]) -> list[str]:
     lines = ["zero pose = the rig's neutral pose: every joint at 0 (" + ", ".join(
         f"{d} 0 {_unit(rig, d)[0]}" for d in dofs) + ")"]
     for d in dofs:
-        dof = next(x for x in rig.skeleton.dofs if x.name == d)
+        dof = next(x for x in rig.skeleton.all_dofs if x.name == d)
         axis = np.asarray(getattr(dof, "axis", (0, 0, 0)), dtype=float)
-        i = rig.skeleton.index(d)
-        lo, hi = float(rig.skeleton.lower[i]), float(rig.skeleton.upper[i])
+        lo, hi = float(dof.lower), float(dof.upper)
         u, k = _unit(rig, d)
         travel = f"travel {lo * k:+.0f}..{hi * k:+.0f} {u}" if math.isfinite(lo) and math.isfinite(hi) else ""
         mid = "within its travel" if lo <= 0 <= hi else "OUTSIDE its travel (check the rig)"
@@ -227,9 +226,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             print(f"  {dof:<16} zero {e['zero']:>5}  direction {e['direction']:+d}" + (f"  ({regs})" if regs else ""))
         for dof, (plo, phi) in result.proposed.items():
             u, k = _unit(rig, dof)
-            i = rig.skeleton.index(dof)
+            lo, hi = rig.dof_limits(dof)
             print(f"  {dof:<16} proposed limits [{plo * k:.1f}, {phi * k:.1f}] {u} (rig: "
-                  f"[{rig.skeleton.lower[i] * k:.1f}, {rig.skeleton.upper[i] * k:.1f}])")
+                  f"[{lo * k:.1f}, {hi * k:.1f}])")
         print(f"wrote {path}")
     else:
         print("nothing was written", file=sys.stderr)

@@ -198,7 +198,7 @@ def _progress(duration: float, quiet: bool) -> _Bar | None:
 
 
 def _deg(rig: Any, dof: str) -> tuple[float, str]:
-    kind = rig.skeleton.dofs[rig.skeleton.index(dof)].kind
+    kind = rig.dof(dof).kind                                   # a mimic follower's servo too
     return (180.0 / math.pi, "deg") if kind == "rotation" else (1.0, "m")
 
 

@@ -63,14 +63,14 @@ def plot_run(log: Any, stats: Any, timeline: Any, rig: Any, path: str | Path) ->
     for k, c in enumerate(cols):
         ax = fig.add_subplot(gs[k // ncols, k % ncols])
         dof = log.dofs[c]
-        rot = sk.dofs[sk.index(dof)].kind == "rotation"
+        spec = next(x for x in sk.all_dofs if x.name == dof)      # a mimic follower's servo too
+        rot = spec.kind == "rotation"
         f = 180 / math.pi if rot else 1.0
         ax.plot(t, cmd[:, c] * f, "--", color="0.55", lw=1, label="script")
         ax.plot(t, goals[:, c] * f, color="tab:blue", lw=1.3, label="goal sent")
         if log.read_back:
             ax.plot(t, present[:, c] * f, ".", color="tab:orange", ms=2, label="present")
-        i = sk.index(dof)
-        for lim in (sk.lower[i], sk.upper[i]):
+        for lim in (spec.lower, spec.upper):
             if math.isfinite(lim):
                 ax.axhline(lim * f, color="tab:red", lw=0.6, ls=":")
         cl = [j for j, s in enumerate(log.clamped) if dof in s]
@@ -81,6 +81,9 @@ def plot_run(log: Any, stats: Any, timeline: Any, rig: Any, path: str | Path) ->
             ax.plot(t[sl], goals[sl, c] * f, ".", color="tab:purple", ms=1.5, label="slew-limited")
         peak = stats.requested_peak_velocity_rad_s.get(dof, 0.0) * f
         title = f"{dof}  peak {peak:.0f} {'deg' if rot else 'm'}/s"
+        mimic = rig.followers.get(dof)
+        if mimic is not None:                   # a servo on a mimic joint: say what it follows
+            title += f"  (= {mimic[1]:g} x {mimic[0]})"
         if dof in stats.too_fast_for_servo:
             title += "  TOO FAST"
         ax.set_title(title, fontsize=9, color="tab:red" if dof in stats.too_fast_for_servo else "black")
@@ -92,7 +95,8 @@ def plot_run(log: Any, stats: Any, timeline: Any, rig: Any, path: str | Path) ->
     ax3 = (fig.add_subplot(gs[nrows - 1, : max(ncols - 1, 1)], projection="3d")
            if ncols > 1 and effectors else None)
     if ax3 is not None:
-        servo_cols = [(k, sk.index(d)) for k, d in enumerate(log.dofs)]
+        # the readings of independent DoFs place q (a mimic follower's reading is not part of q)
+        servo_cols = [(k, sk.index(d)) for k, d in enumerate(log.dofs) if d in sk.dof_names]
         for name in effectors:
             pts = np.array([p for _, p in log.targets[name]])
             ax3.plot(pts[:, 0], pts[:, 1], pts[:, 2], "--", lw=1, label=f"{name} target")

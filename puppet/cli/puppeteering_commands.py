@@ -102,7 +102,7 @@ def _follow_map(args: argparse.Namespace, leader, follower):
     if args.map:
         return load_follow_map(args.map, leader.skeleton, follower.skeleton, leader.name, follower.name)
     if leader.name == follower.name:
-        common = [d for d in follower.servos if d in leader.servos]
+        common = [d for d in follower.servos if d in leader.servos and d not in follower.followers]
         return FollowMap(tuple(FollowLink(d, d) for d in common), leader.name, follower.name, "<identity>")
     guess = Path(leader.path).with_name(f"{leader.name}-{follower.name}.yaml")
     if guess.is_file():

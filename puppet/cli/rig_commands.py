@@ -38,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _unit(rig: Rig, dof: str) -> tuple[float, str]:
-    kind = rig.skeleton.dofs[rig.skeleton.index(dof)].kind
+    kind = rig.dof(dof).kind                                    # a mimic (follower) DoF too
     return (math.pi / 180.0, "deg") if kind == "rotation" else (1.0, "m")
 
 
@@ -72,6 +72,10 @@ def cmd_check(args: argparse.Namespace) -> int:
             unit, u = _unit(rig, d.name)
             line = (f"{inner}    · {d.name}: {d.kind} about/along {np.round(d.axis, 4).tolist()}, limits "
                     f"[{_fmt_limit(d.lower, unit)}, {_fmt_limit(d.upper, unit)}] {u}")
+            mimic = rig.mimic(d.name)
+            if mimic is not None:
+                leader, gain, shift = mimic
+                line += f"  = {gain:g} x {leader} {'+' if shift >= 0 else '-'} {abs(shift) / unit:g} {u} (mimic)"
             s = rig.servos.get(d.name)
             if s is not None:
                 m = s.mapping

@@ -80,10 +80,18 @@ class RunLog:
 
 
 def start_q(rig: Rig, present: Mapping[str, float]) -> np.ndarray:
-    """Whole-body q [rad or m]: present positions for servo DoFs, the rest pose for the others."""
+    """Whole-body q [rad or m]: present positions for servo DoFs, the rest pose for the others. A mimic
+    (follower) DoF's reading is not part of q; it places its leader only when the leader has no servo
+    (``(reading - offset) / multiplier``, clipped into the leader's limits)."""
     q = rig.rest().copy()
+    sk = rig.skeleton
     for d, v in present.items():
-        q[rig.skeleton.index(d)] = v
+        m = rig.followers.get(d)
+        if m is None:
+            q[sk.index(d)] = v
+        elif m[0] not in present and m[1] != 0.0:
+            i = sk.index(m[0])
+            q[i] = min(max((v - m[2]) / m[1], float(sk.lower[i])), float(sk.upper[i]))
     return q
 
 
@@ -103,8 +111,13 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
         ik_options: per-frame ``solve_ik`` options (default ``FRAME_IK_OPTIONS``).
     """
     sk = rig.skeleton
-    dofs = [d for d in sk.dof_names if d in rig.servos]
-    cols = np.array([sk.index(d) for d in dofs], dtype=int)
+    # the log's columns: every servo-driven DoF (mimic followers too, at their mimic value); the stream gets
+    # the driven independent DoFs and the runtime derives the followers' targets from their leaders
+    dofs = [d for d in sk.all_dof_names if d in rig.servos]
+    driven = rig.driven_dofs()
+    cols = np.array([sk.index(d) for d in driven], dtype=int)
+    index_all = {n: i for i, n in enumerate(sk.all_dof_names)}
+    log_cols = np.array([index_all[d] for d in dofs], dtype=int)
     log = RunLog(dofs, read_back=read_back, rate_limit=float(live.rate_limit(read_back)))
     player = Player(timeline, sk, start_q(rig, live.read_positions()), ik_options)
     first = player.frame(0.0)
@@ -112,7 +125,10 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
     pending: dict[str, Any] = {"frame": first, "done": False, "reuse": True}
 
     def as_goals(fr: Frame) -> dict[str, float]:
-        return {d: float(v) for d, v in zip(dofs, fr.q[cols])}
+        return {d: float(v) for d, v in zip(driven, fr.q[cols])}
+
+    def commanded(fr: Frame) -> np.ndarray:
+        return (sk.expand(fr.q) if sk.has_mimic else fr.q)[log_cols]
 
     try:
         if lead_in:
@@ -133,7 +149,7 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
             fr: Frame = pending["frame"]
             log.t.append(fr.t)
             log.sent_at.append(float(report.t))
-            log.commanded.append(fr.q[cols].copy())
+            log.commanded.append(commanded(fr))
             log.goals.append(np.array([report.goals[d] for d in dofs]))
             log.present.append(np.array([positions.get(d, np.nan) for d in dofs]))
             log.clamped.append(set(report.clamped))

@@ -202,15 +202,22 @@ class Follower:
             if link.leader not in leader.rig.servos:
                 raise MapError(fmap.file, f"follow.joints.{link.follower}.leader", f"leader DoF "
                                f"{link.leader!r} has no servo, so it cannot be read", leader.rig.servos)
+            mimic = follower.rig.followers.get(link.follower)
+            if mimic is not None:
+                raise MapError(fmap.file, f"follow.joints.{link.follower}", f"follower DoF follows "
+                               f"{mimic[0]!r} (URDF mimic): map {mimic[0]!r} and its servo moves with it",
+                               follower.rig.driven_dofs())
             if link.follower not in follower.rig.servos:
                 raise MapError(fmap.file, f"follow.joints.{link.follower}", "follower DoF has no servo, so "
-                               "it cannot be driven", follower.rig.servos)
+                               "it cannot be driven", follower.rig.driven_dofs())
         self.leader, self.follower, self.fmap = leader, follower, fmap
         if hold is None:
             rest = follower.rig.rest()
             sk = follower.rig.skeleton
-            hold = {d: float(rest[sk.index(d)]) for d in follower.rig.servos}
-        self.hold = {d: float(v) for d, v in hold.items() if d in follower.rig.servos}
+            hold = {d: float(rest[sk.index(d)]) for d in follower.rig.driven_dofs()}
+        # the DoFs that move servos (a mimic follower's servo moves with its leader: the runtime derives it)
+        driven = set(follower.rig.driven_dofs())
+        self.hold = {d: float(v) for d, v in hold.items() if d in driven}
         self.limp_leader = limp_leader
         self._last_leader: dict[str, float] = {}
         self.leader_misses = 0

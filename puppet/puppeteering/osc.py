@@ -93,7 +93,9 @@ class OscCommands:
                  history: int = limits.OSC_EVENT_HISTORY, **ik_options: Any) -> None:
         self.rig = rig
         self._index = {d: i for i, d in enumerate(rig.skeleton.dof_names)}
-        self._servo_index = [(d, self._index[d]) for d in rig.servos]
+        # the DoFs that move servos (a mimic follower's servo moves with its leader: the runtime derives it)
+        self._servo_index = [(d, self._index[d]) for d in rig.driven_dofs()]
+        self._followers = dict(getattr(rig, "followers", {}))
         self._rotation = rig.skeleton.rotational
         self._q = np.asarray(rig.rest(), float).copy()
         if start:
@@ -114,7 +116,7 @@ class OscCommands:
 
     # -- state ---------------------------------------------------------------------------------------
     def targets(self) -> dict[str, float]:
-        """Current targets of the servo-driven DoFs [rad or m]."""
+        """Current targets of the DoFs that move servos (``rig.driven_dofs``) [rad or m]."""
         with self._lock:
             return {d: float(self._q[i]) for d, i in self._servo_index}
 
@@ -165,8 +167,12 @@ class OscCommands:
                        "/puppet/pose NAME, /puppet/stop, /puppet/quit)")
 
     def _joint(self, name: str, args: tuple[Any, ...]) -> None:
-        if name not in self.rig.servos:
-            raise _Bad(f"unknown joint {name!r} (valid choices: {', '.join(self.rig.servos)})")
+        driven = [d for d, _ in self._servo_index]
+        if name in self._followers:
+            raise _Bad(f"joint {name!r} follows {self._followers[name][0]!r} (URDF mimic): send "
+                       f"/puppet/joint/{self._followers[name][0]}")
+        if name not in driven:
+            raise _Bad(f"unknown joint {name!r} (valid choices: {', '.join(driven)})")
         (value,) = _numbers(args, 1, "one value in degrees")
         i = self._index[name]
         with self._lock:

@@ -1,6 +1,7 @@
 """The rig model: skeleton + buses + servo mapping + poses + safety settings (frozen, SI units)."""
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -8,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from puppet.errors import UnknownNameError
+from puppet.kinematics.model import Dof
 from puppet.kinematics.skeleton import Skeleton
 from puppet.servos.models import ServoModel
 from puppet.servos.units import JointMapping
@@ -129,3 +131,57 @@ class Rig:
         if bus not in self.buses:
             raise UnknownNameError("bus", bus, self.buses)
         return sorted((s for s in self.servos.values() if s.bus == bus), key=lambda s: s.id)
+
+    # ---- mimic (URDF ``<mimic>``) DoFs: a follower's servo follows its leader ----------------------
+    def dof(self, name: str) -> Dof:
+        """Any DoF of the skeleton by name, a mimic (follower) DoF included; ``UnknownNameError`` lists them."""
+        for d in self.skeleton.all_dofs:
+            if d.name == name:
+                return d
+        raise UnknownNameError("DoF", str(name), self.skeleton.all_dof_names)
+
+    def dof_limits(self, name: str) -> tuple[float, float]:
+        """A DoF's own limits [rad or m] (a follower's too: the limits of the joint it names)."""
+        d = self.dof(name)
+        return float(d.lower), float(d.upper)
+
+    def mimic(self, name: str) -> tuple[str, float, float] | None:
+        """For a mimic (follower) DoF: ``(independent DoF it follows, multiplier, offset)`` with mimic chains
+        composed (value = multiplier * leader + offset [rad or m]); ``None`` for an independent DoF."""
+        sk = self.skeleton
+        d = self.dof(name)
+        if d.mimic is None:
+            return None
+        i = sk.all_dof_names.index(name)
+        return (sk.dof_names[int(sk._mimic_src[i])], float(sk._mimic_mult[i]), float(sk._mimic_off[i]))
+
+    @functools.cached_property
+    def followers(self) -> dict[str, tuple[str, float, float]]:
+        """The servo-driven mimic DoFs: DoF -> ``(leader, multiplier, offset)`` as ``mimic`` gives it."""
+        out = {}
+        for d in self.servos:
+            m = self.mimic(d)
+            if m is not None:
+                out[d] = m
+        return out
+
+    def driven_dofs(self) -> list[str]:
+        """The independent DoFs that move a servo (``dof_names`` order): those with a servo and the leaders
+        of mimic DoFs with a servo. These are what commands name; a follower's servo gets its mimic value."""
+        used = {d for d in self.servos if d not in self.followers} | {m[0] for m in self.followers.values()}
+        return [d for d in self.skeleton.dof_names if d in used]
+
+    def servo_values(self, q: Mapping[str, float]) -> dict[str, float]:
+        """Servo DoF -> value [rad or m] from independent DoF values ``q``: a DoF with a servo takes its own
+        value, a mimic DoF with a servo ``multiplier * leader + offset``; servos whose DoF (or leader) is
+        not in ``q`` are left out. No limits are applied here (the safety layer clamps)."""
+        followers = self.followers
+        out: dict[str, float] = {}
+        for d in self.servos:
+            m = followers.get(d)
+            if m is None:
+                if d in q:
+                    out[d] = float(q[d])
+            elif m[0] in q:
+                out[d] = m[1] * float(q[m[0]]) + m[2]
+        return out

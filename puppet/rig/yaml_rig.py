@@ -83,7 +83,7 @@ def build_rig(doc: Any, path: Path, calibration: dict[str, dict] | None = None) 
     effectors = urdf_effectors + _effectors(f, doc.get("effectors"), joint_names, doc,
                                             {e.name for e in urdf_effectors})
     skeleton = Skeleton(joints, effectors)
-    kinds = {d.name: d.kind for d in skeleton.dofs}
+    kinds = {d.name: d.kind for d in skeleton.all_dofs}     # followers (mimic) too: a servo may drive one
     poses = _poses(f, doc.get("poses"), skeleton, doc)
     ik = f.mapping(doc.get("ik"), "ik", ["rest_pose"], container=doc, item="ik")
     rest_pose = ik.get("rest_pose", "rest" if "rest" in poses else None)
@@ -110,7 +110,7 @@ def _urdf_skeleton(f: Fields, doc: dict, path: Path) -> tuple[list[Joint], list[
     if not urdf_path.is_file():
         raise f.fail("urdf", f"no such file {str(urdf_path)!r}", container=doc, item="urdf")
     base = load_urdf_rig(urdf_path).skeleton
-    names = base.dof_names
+    names = base.all_dof_names         # a mimic (follower) DoF may have a servo: it gets the mimic value
     servos_doc = f.mapping(doc.get("servos"), "servos", names, container=doc, item="servos")
     limits_doc = f.mapping(doc.get("limits"), "limits", names, container=doc, item="limits")
     joints, extras = [], {}

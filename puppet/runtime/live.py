@@ -96,6 +96,7 @@ class LiveRig:
         self._id_dof = {b: {s.id: s.dof for s in servos} for b, servos in self._by_bus.items()}
         self._tick_range = {b: {s.id: s.model.position for s in servos} for b, servos in self._by_bus.items()}
         self._dof_names = list(rig.skeleton.dof_names)
+        self._followers = rig.followers        # servo-driven mimic DoF -> (leader, multiplier, offset)
         self._pool = ThreadPoolExecutor(max_workers=len(buses)) if len(buses) > 1 else None
         self._presence = {b: Presence() for b in rig.buses}
         self._torque_by_goal: set[tuple[str, int]] = set()
@@ -257,7 +258,7 @@ class LiveRig:
                                 + "; ".join(parts))
 
     def _unit(self, dof: str) -> tuple[float, str]:
-        kind = self.rig.skeleton.dofs[self.rig.skeleton.index(dof)].kind
+        kind = self.rig.dof(dof).kind
         return (180.0 / math.pi, "deg") if kind == "rotation" else (1.0, "m")
 
     def _arm(self, name: str, bus: Bus, hold: Mapping[str, int], watchdog: bool = True,
@@ -478,14 +479,24 @@ class LiveRig:
                               "present positions")
 
     def _servo_targets(self, q: Mapping[str, float]) -> dict[str, float]:
-        """The servo-driven part of ``q``: DoFs of the skeleton without a servo are dropped; names that are
-        not DoFs of the rig raise ``UnknownNameError``."""
+        """The servo targets of ``q`` (independent DoF -> [rad or m]): a DoF with a servo takes its value, a
+        mimic (follower) DoF with a servo ``multiplier * leader + offset`` from its leader's target clamped
+        into the leader's limits (the safety layer then holds the follower in its own envelope); DoFs that move
+        no servo are dropped. A follower named in ``q`` raises ``SafetyError`` (it is driven through its
+        leader); names that are not DoFs of the rig raise ``UnknownNameError``."""
         out = {}
         for d, v in q.items():
+            if d in self._followers:
+                raise SafetyError(f"DoF {d!r} follows {self._followers[d][0]!r} (URDF mimic): command "
+                                  f"{self._followers[d][0]!r}; its servo gets multiplier x leader + offset")
             if d in self.limits:
                 out[d] = v
             elif d not in self._dof_names:
                 raise UnknownNameError("DoF", d, self._dof_names)
+        for d, (leader, mult, off) in self._followers.items():
+            if leader in q:             # the leader's target within its own limits, then the mimic relation
+                check_finite({leader: q[leader]})
+                out[d] = mult * self._clamp_driven(leader, float(q[leader])) + off
         return out
 
     def command(self, q: Mapping[str, float]) -> CommandReport:
@@ -739,11 +750,13 @@ class LiveRig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError("<move_to>", what, f"must be a finite number of seconds >= 0, got {v!r}")
         self._require_started()
-        q = self._servo_targets(q)
-        check_finite(q)
-        start = self.safety.last_goals()
-        target = {d: self.limits[d].clamp(float(q.get(d, start[d]))) for d in start}
-        T = ramp_duration(start, target, self.limits, minimum=float(duration))
+        self._servo_targets(q)                       # refuses followers and names that are not DoFs
+        goals = self.safety.last_goals()
+        start = self._driven_start(goals)
+        check_finite({d: v for d, v in q.items() if d in start})
+        target = {d: self._clamp_driven(d, float(q.get(d, start[d]))) for d in start}
+        aim = {d: self.limits[d].clamp(v) for d, v in self._servo_targets(target).items()}
+        T = ramp_duration(goals, aim, self.limits, minimum=float(duration))
         end_by = T + settle + (self.rig.safety.startup_duration if self.safety.ramping else 0.0)
         done = {"count": 0}
 
@@ -751,8 +764,8 @@ class LiveRig:
             if t <= T:
                 s = smoothstep(t / T) if T > 0 else 1.0
                 return {d: start[d] + s * (target[d] - start[d]) for d in target}
-            goals = self.safety.last_goals()
-            arrived = all(abs(goals[d] - target[d]) < 1e-9 for d in target) and not self.safety.ramping
+            now = self.safety.last_goals()
+            arrived = all(abs(now[d] - aim[d]) < 1e-9 for d in aim) and not self.safety.ramping
             done["count"] = done["count"] + 1 if arrived else 0
             if done["count"] >= 2 or t > end_by:
                 return None
@@ -760,11 +773,32 @@ class LiveRig:
 
         return self.stream(source, rate or DEFAULT_RATE)
 
+    def _driven_start(self, goals: Mapping[str, float]) -> dict[str, float]:
+        """Where each driven DoF (``rig.driven_dofs``) is now [rad or m], from the last goals: its own, or for
+        a leader without a servo, inverted from a follower's goal ((goal - offset) / multiplier)."""
+        out: dict[str, float] = {}
+        for d, (leader, mult, off) in self._followers.items():
+            if leader not in self.limits and leader not in out and mult != 0.0 and d in goals:
+                out[leader] = self._clamp_driven(leader, (goals[d] - off) / mult)
+        for d in self.rig.driven_dofs():
+            if d in self.limits:
+                out[d] = goals[d]
+            elif d not in out:
+                out[d] = float(self.rig.rest()[self.rig.skeleton.index(d)])
+        return out
+
+    def _clamp_driven(self, d: str, v: float) -> float:
+        if d in self.limits:
+            return self.limits[d].clamp(v)
+        lo, hi = self.rig.dof_limits(d)
+        return min(max(v, lo), hi)
+
     def pose(self, name: str) -> dict[str, float]:
-        """The named pose of the rig as DoF -> value [rad or m] for the servo-driven DoFs."""
+        """The named pose of the rig as DoF -> value [rad or m] for the DoFs that move servos (``driven_dofs``:
+        the leaders of servo-driven mimic DoFs included)."""
         q = self.rig.pose(name)
         index = {n: i for i, n in enumerate(self.rig.skeleton.dof_names)}
-        return {d: float(q[index[d]]) for d in self.rig.servos}
+        return {d: float(q[index[d]]) for d in self.rig.driven_dofs()}
 
     # ------------------------------------------------------------------ torque, e-stop, faults
     def torque(self, on: bool, watchdog: bool = True) -> None:

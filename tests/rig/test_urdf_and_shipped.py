@@ -86,8 +86,7 @@ def test_shipped_rig_loads_and_checks(path):
         q = rig.pose(name)
         assert np.all(q >= sk.lower - 1e-12) and np.all(q <= sk.upper + 1e-12)
     for s in rig.servos.values():  # every limit is reachable by its servo, so ticks stay in range
-        i = sk.index(s.dof)
-        for v in (sk.lower[i], sk.upper[i]):
+        for v in rig.dof_limits(s.dof):               # a mimic (follower) DoF's servo too
             assert s.model.position[0] <= s.mapping.to_ticks(v) <= s.model.position[1]
     proc = subprocess.run([sys.executable, "-m", "puppet", "check", str(path)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
