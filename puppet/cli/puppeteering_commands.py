@@ -222,7 +222,7 @@ def cmd_mocap(args: argparse.Namespace) -> int:
     from puppet.puppeteering.bvh import load_bvh
     from puppet.puppeteering.mapping import load_mocap_map
     from puppet.puppeteering.retarget import retarget_clip
-    from puppet.puppeteering.script_out import relative_rig_path, trajectory_script, write_script
+    from puppet.puppeteering.script_out import keyframe_count, relative_rig_path, trajectory_script, write_script
 
     _positive(args.rate, "--rate")
     _positive(args.tolerance, "--tolerance")
@@ -261,14 +261,17 @@ def cmd_mocap(args: argparse.Namespace) -> int:
               f"max {np.max(result.ik_error) * 1000:.1f} mm")
     _print_limits(result, rig)
     if args.out:
-        servo_dofs = [d for d in traj.dof_names if d in rig.servos] or list(traj.dof_names)
+        driven = set(rig.driven_dofs())          # what moves a servo (a mimic follower: through its leader)
+        servo_dofs = [d for d in traj.dof_names if d in driven] or list(traj.dof_names)
         script = trajectory_script(traj, rig.skeleton.rotational, name=Path(args.out).stem,
                                    rate=args.rate, rig=relative_rig_path(rig.path, args.out), dofs=servo_dofs,
                                    tolerance=math.radians(args.tolerance),
                                    description=f"retargeted from {Path(clip.name).name} with "
                                                f"{Path(mmap.file).name} by puppet mocap")
         write_script(args.out, script)
-        print(f"wrote {args.out}: {len(script['tracks'][0]['keyframes'])} keyframes, {len(servo_dofs)} joints")
+        track = script["tracks"][0]
+        print(f"wrote {args.out}: {keyframe_count(track)} keyframes" + (" (a samples table)" if "samples" in track
+                                                                        else "") + f", {len(servo_dofs)} joints")
     if args.preview:
         _preview(args, rig, clip, mmap, result)
     if args.port or not (args.out or args.preview):
@@ -313,7 +316,7 @@ def _preview(args: argparse.Namespace, rig, clip, mmap, result) -> None:
 
 def _play(rig, traj, args: argparse.Namespace) -> int:
     import puppet
-    servo = [d for d in traj.dof_names if d in rig.servos]
+    servo = [d for d in traj.dof_names if d in set(rig.driven_dofs())]
     if args.virtual_time and args.port:
         raise ConfigError("--virtual-time", "", "virtual time needs the simulator (no --port)")
     with puppet.connect(rig, args.port, timing=args.timing, virtual_time=args.virtual_time,

@@ -17,6 +17,7 @@ from puppet import limits
 from puppet.errors import ScriptError
 from puppet.kinematics.transforms import rpy_to_matrix
 from puppet.motion.chains import chain_dofs
+from puppet.motion.samples import SampleTrack, SamplesSpec
 from puppet.motion.script import (HoldStep, IkStep, JointsStep, KeySpec, PoseStep, Script, StepSpec, TargetSpec,
                                   TrackSpec, Where)
 from puppet.motion.timeline import (EffectorKey, JointKey, KeyframeTrack, Step, StepTrack, Target,
@@ -112,6 +113,20 @@ def _keyframes(spec: TrackSpec, keys: tuple[KeySpec, ...], names: _Names) -> Key
     return KeyframeTrack(spec.name, spec.mode, spec.start, spec.loop, spec.repeat, period, joints, effs)
 
 
+def _samples(spec: TrackSpec, table: SamplesSpec, names: _Names) -> SampleTrack:
+    """A ``samples:`` table in SI units (rotation columns degrees -> rad), its columns checked against the rig."""
+    dofs = []
+    for name in table.joints:
+        if name not in names.dofs:
+            raise table.error(f"unknown DoF {name!r} of rig {names.rig.name!r}", list(names.dofs))
+        dofs.append(names.dofs[name])
+    rot = names.rotation[dofs]
+    values = np.where(rot, np.radians(table.values), table.values)
+    if (spec.loop or spec.repeat > 1) and spec.mode == "set" and table.times[0] > 0:
+        raise spec.where.error("a repeating table must have a row at 0 s (it gives every channel its start)")
+    return SampleTrack(spec.name, spec.mode, spec.start, spec.loop, spec.repeat, table.times, values, dofs)
+
+
 def _lock(spec: TrackSpec, names: _Names) -> frozenset[int]:
     out: set[int] = set()
     for pattern in spec.ik_lock:
@@ -137,6 +152,8 @@ def compile_script(script: Script, rig: Rig) -> Timeline:
                                    [_step(s, names) for s in spec.steps])
             step_track.chains = {e: frozenset(c) for e, c in names.chains.items()}
             track: Track = step_track
+        elif spec.samples is not None:
+            track = _samples(spec, spec.samples, names)
         else:
             assert spec.keyframes is not None
             track = _keyframes(spec, spec.keyframes, names)

@@ -7,13 +7,14 @@ Every problem raises :class:`puppet.errors.ScriptError` naming the file, the key
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
 from puppet import limits
 from puppet.errors import ScriptError
 from puppet.motion.interp import EASINGS, METHODS, Segment
+from puppet.motion.samples import SamplesSpec, parse_samples
 from puppet.rig.fields import Fields, item_line
 from puppet.rig.yaml_io import load_yaml
 
@@ -21,7 +22,8 @@ from puppet.rig.yaml_io import load_yaml
 STEP_METHODS = (*EASINGS, "bezier")
 MODES = ("set", "add")
 SCRIPT_KEYS = ("name", "rig", "rate", "duration", "description", "tracks", "steps")
-TRACK_KEYS = ("name", "mode", "start", "loop", "repeat", "interp", "handles", "ik_lock", "steps", "keyframes")
+TRACK_KEYS = ("name", "mode", "start", "loop", "repeat", "interp", "handles", "ik_lock", "steps", "keyframes",
+              "samples")
 INCLUDE_TRACK_KEYS = ("include", "start", "name")
 STEP_KINDS = ("pose", "joints", "ik", "hold", "repeat", "include")
 STEP_KEYS = {
@@ -128,7 +130,8 @@ class KeySpec:
 
 @dataclass(frozen=True)
 class TrackSpec:
-    """A track: either ``steps`` or ``keyframes``; layered in file order (later tracks on top)."""
+    """A track: ``steps``, ``keyframes`` or a ``samples`` table (dense keyframes, ``puppet.motion.samples``);
+    layered in file order (later tracks on top)."""
 
     name: str
     mode: str
@@ -139,6 +142,7 @@ class TrackSpec:
     keyframes: tuple[KeySpec, ...] | None
     where: Where
     ik_lock: tuple[str, ...] = ()
+    samples: SamplesSpec | None = None               # a dense keyframe table (then steps/keyframes are None)
 
 
 @dataclass(frozen=True)
@@ -289,8 +293,7 @@ class _Parser:
             other = self._include(t["include"], f"{key}.include", t, "include")
             shift = self.f.number(t.get("start", 0.0), f"{key}.start", t, "start", minimum=0.0)
             prefix = self.f.string(t.get("name", other.name), f"{key}.name", t, "name")
-            return [TrackSpec(f"{prefix}.{o.name}", o.mode, o.start + shift, o.loop, o.repeat, o.steps,
-                              o.keyframes, o.where, o.ik_lock) for o in other.tracks]
+            return [replace(o, name=f"{prefix}.{o.name}", start=o.start + shift) for o in other.tracks]
         self.f.mapping(t, key, TRACK_KEYS)
         where = self.where(key, container, item)
         name = self.f.string(t.get("name", f"track{item}"), f"{key}.name", t, "name")
@@ -306,10 +309,18 @@ class _Parser:
         if "ik_lock" in t:
             items = self.seq(t["ik_lock"], f"{key}.ik_lock", t, "ik_lock")
             lock = tuple(self.f.string(x, f"{key}.ik_lock[{i}]", t, "ik_lock") for i, x in enumerate(items))
-        has_steps, has_keys = "steps" in t, "keyframes" in t
-        if has_steps == has_keys:
-            raise self.fail(key, "a track has exactly one of 'steps' or 'keyframes'", container=container,
-                              item=item)
+        kinds = [k for k in ("steps", "keyframes", "samples") if k in t]
+        if len(kinds) != 1:
+            raise self.fail(key, "a track has exactly one of 'steps', 'keyframes' or 'samples'", container=container,
+                            item=item)
+        has_steps = kinds == ["steps"]
+        if kinds == ["samples"]:
+            self.segment(t, key, Segment("linear"), ("linear",))     # a table is linear between its rows
+            table = parse_samples(self, t["samples"], f"{key}.samples", t, "samples", self.budget)
+            if loop and table.times[-1] <= 0:
+                raise self.fail(f"{key}.samples", "a looping table needs its last row after 0 s (the period)",
+                                container=t, item="samples")
+            return [TrackSpec(name, mode, start, loop, repeat, None, None, where, lock, samples=table)]
         if has_steps:
             default = self.segment(t, key, Segment("ease-in-out"), STEP_METHODS)
             steps = self.steps(t["steps"], f"{key}.steps", t, "steps", default, mode)

@@ -42,7 +42,7 @@ CASES = [
     ("tracks:\n  - loop: true\n    repeat: 2\n    steps: [{hold: 1}]\n", 3,
      "tracks[0].repeat: give either loop or repeat, not both"),
     ("tracks:\n  - steps: [{hold: 1}]\n    keyframes: [{at: 0, joints: {j1: 0}}]\n", 2,
-     "tracks[0]: a track has exactly one of 'steps' or 'keyframes'"),
+     "tracks[0]: a track has exactly one of 'steps', 'keyframes' or 'samples'"),
     ("tracks:\n  - keyframes:\n      - {at: 0}\n", 3, "tracks[0].keyframes[0]: a keyframe needs joints or "
      "effectors"),
     ("tracks:\n  - steps:\n      - hold: -1\n", 3, "tracks[0].steps[0].hold: must be >= 0.0, got -1"),
