@@ -9,9 +9,10 @@ process's peak RSS across fork and exec), times ``puppet mocap RIG CLIP --map MA
 Prints every run, the range, ``uptime``'s load, and the baseline of the same machine: the time to read
 the file's bytes and split them into numbers with ``str.split`` (what any parser must at least do).
 
-With ``--run``, the script written by the last run is then read with ``load_yaml`` (libyaml's parser and the
-pure-Python one, same process) and played with ``puppet run SCRIPT --fast --quiet --no-plot`` in a child
-process (time and peak RSS), ``--repeat`` times.
+With ``--run``, the script written by the last run (a ``samples:`` table) and the same keyframes written as a
+``keyframes:`` list (the form before tables) are read and compiled with ``load_script`` (libyaml's parser and
+the pure-Python one, same process), and the table is played with ``puppet run SCRIPT --fast --quiet --no-plot``
+in a child process (time and peak RSS), ``--repeat`` times.
 """
 from __future__ import annotations
 
@@ -39,12 +40,33 @@ open(mmap, "w").write(propose_map(clip, load_rig(rig)).yaml())
 
 LOAD = """
 import sys, time
+from pathlib import Path
+from puppet.motion import compile_script, load_script
+from puppet.puppeteering.script_out import write_script
 from puppet.rig import yaml_io
-for name, loader in (("libyaml", yaml_io._Loader), ("pure-Python", yaml_io._PureLoader)):
-    yaml_io._Loader = loader
-    t0 = time.perf_counter()
-    yaml_io.load_yaml(sys.argv[1])
-    print(f"load_yaml of the script, {name} parser: {time.perf_counter() - t0:.2f} s", flush=True)
+from puppet.rig.loader import load_rig
+table, rig = Path(sys.argv[1]), load_rig(sys.argv[2])
+# the same keyframes as a keyframes: list (the form written before samples: tables), same process
+spec = load_script(table).tracks[0].samples
+doc = yaml_io.load_yaml(table)
+track = dict(doc["tracks"][0])
+track.pop("samples")
+track["keyframes"] = [{"at": float(t), "joints": dict(zip(spec.joints, map(float, row)))}
+                      for t, row in zip(spec.times, spec.values)]
+listed = table.with_name(table.stem + ".list.yaml")
+write_script(listed, {**{k: v for k, v in doc.items() if k != "tracks"}, "tracks": [track]})
+for path, form in ((table, "samples table"), (listed, "keyframes list")):
+    print(f"{form}: {path.stat().st_size / 1e6:.1f} MB, {len(spec.times)} keyframes x {len(spec.joints)} joints")
+    for name, loader in (("libyaml", yaml_io._Loader), ("pure-Python", yaml_io._PureLoader)):
+        if form == "keyframes list" and name == "pure-Python":
+            continue                                   # ~1 min: the libyaml figure is the one that matters
+        yaml_io._Loader = loader
+        t0 = time.perf_counter()
+        script = load_script(path)
+        t1 = time.perf_counter()
+        compile_script(script, rig)
+        t2 = time.perf_counter()
+        print(f"  load_script, {name} parser: {t1 - t0:.2f} s, compile {t2 - t1:.2f} s", flush=True)
 """
 
 BASELINE = """
@@ -109,7 +131,7 @@ def main() -> int:
               f"peak RSS {min(mems):.0f} .. {max(mems):.0f} MB over {len(runs)} runs", flush=True)
         if args.run:
             env = {**os.environ, "PYTHONPATH": str(ROOT)}
-            subprocess.run([sys.executable, "-c", LOAD, str(out)], check=True, cwd=ROOT, env=env)
+            subprocess.run([sys.executable, "-c", LOAD, str(out), str(rig_path)], check=True, cwd=ROOT, env=env)
             played = []
             for k in range(args.repeat):
                 proc = subprocess.run([sys.executable, "-c", CHILD, "run", str(out), "--rig", str(rig_path),

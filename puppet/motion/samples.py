@@ -173,6 +173,7 @@ class SampleTrack(Track):
         """Forget the captured start so the track can be played again."""
         self._t: np.ndarray | None = None
         self._v: np.ndarray | None = None
+        self._j = -1                               # the row the last sample fell after
 
     def _build(self, state: State) -> None:
         if self.times[0] > 0:
@@ -191,7 +192,11 @@ class SampleTrack(Track):
         assert self._t is not None and self._v is not None
         tl = loc[1]
         times, values = self._t, self._v
-        j = int(np.searchsorted(times, tl, side="right")) - 1
+        j = self._j                                # frames go forward: step the cursor, search on a jump
+        if not (0 <= j < len(times) - 1 and times[j] <= tl < times[j + 1]):
+            j = j + 1 if 0 <= j + 1 < len(times) - 1 and times[j + 1] <= tl < times[j + 2] else \
+                int(np.searchsorted(times, tl, side="right")) - 1
+            self._j = j
         if j < 0:
             row = values[0]
         elif j >= len(times) - 1:

@@ -1,6 +1,7 @@
 """Joint value (SI, after zero/direction/ratio) <-> servo ticks, velocities and accelerations; the seam."""
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -26,9 +27,9 @@ class JointMapping:
     direction: int = 1
     ratio: float = 1.0
 
-    @property
+    @functools.cached_property
     def scale(self) -> float:
-        """Ticks per joint unit (signed)."""
+        """Ticks per joint unit (signed; computed once: it is on every goal's and reading's path)."""
         return self.direction * self.ratio * self.model.ticks_per_rad
 
     def to_ticks(self, q: float) -> int:
