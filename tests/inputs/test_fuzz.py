@@ -184,6 +184,8 @@ SCRIPT_DOC = {
         ]},
         {"name": "layer", "mode": "add", "start": 0.1, "repeat": 2, "keyframes": [
             {"at": 0, "joints": {"j3": 0}}, {"at": 0.2, "joints": {"j3": 5}, "interp": "linear"}]},
+        {"name": "dense", "mode": "add", "samples": {"joints": ["j2", "j3"], "values": "0 0 0\n0.1 1 2\n"}},
+        {"name": "rated", "samples": {"joints": ["j1"], "rate": 10, "values": "0\n1.5\n3\n"}},
     ],
 }
 
