@@ -263,3 +263,20 @@ def test_calibrate_records_the_mimic_jaws_servo_like_any_other(tmp_path: Path, m
     rig = puppet.load_rig(tmp_path / "gripper.yaml")            # the calibration file applies to it too
     assert rig.servos["jaw_right"].mapping.zero == 2048 + 120
     assert limits_from_rig(rig)["jaw_right"].tick_lo < 2048 + 120
+
+
+@pytest.mark.timeout(60)
+def test_a_follower_servo_whose_leader_has_none(tmp_path: Path) -> None:
+    # only the right jaw has a servo: commands still name the left jaw (its leader), readings place it
+    path = _variant(tmp_path)
+    path.write_text(path.read_text().replace("  jaw_left: {bus: main, id: 2, model: XL330-M288}\n", ""))
+    rig = puppet.load_rig(path)
+    assert set(rig.servos) == {"wrist", "jaw_right"} and rig.driven_dofs() == ["wrist", "jaw_left"]
+    assert list(start_q(rig, {"wrist": 0.0, "jaw_right": -0.3})) == pytest.approx([0.0, 0.3])
+    with puppet.connect(rig, virtual_time=True) as live:
+        sim = live.simulator["main"]
+        live.move_to({"jaw_left": math.radians(30)}, 0.5)
+        report = live.command({"jaw_left": math.radians(30)})
+        seen = _check_traffic(rig, sim)
+    assert report.goals["jaw_right"] == pytest.approx(math.radians(-30), abs=1e-9)
+    assert seen[rig.servos["jaw_right"].id][-1][1] == rig.servos["jaw_right"].mapping.to_ticks(math.radians(-30))
