@@ -10,6 +10,7 @@ import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from puppet.bus.plan import GroupPlan
 from puppet.errors import BusError, BusOperationError, BusTimeoutError, ServoStatusError
 from puppet.servos.models import MODELS, ServoModel
 from puppet.servos.tables import (ControlTable, Register, control_table, describe_status_error,
@@ -108,6 +109,7 @@ class Bus(abc.ABC):
         self.lock = threading.RLock()
         self.alarms: dict[int, int] = {}
         self._closed = False
+        self._plans: dict[tuple[str, tuple[int, ...]], tuple[tuple[ServoModel | None, ...], list[GroupPlan]]] = {}
         for sid, model in self.models.items():
             if model.protocol != self.protocol:
                 raise BusError(f"bus {name!r}: servo {sid} is a {model.name} (protocol {model.protocol}), "
@@ -279,14 +281,34 @@ class Bus(abc.ABC):
             groups.setdefault((reg.address, reg.size, reg.sign), []).append(sid)
         return groups
 
+    def _plan(self, register: str, ids: tuple[int, ...]) -> list[GroupPlan]:
+        """The (address, size) groups of ``register`` for ``ids``, built once per ID list and reused while the
+        servos' models stay the same (the frame path asks for the same groups every frame)."""
+        key = (register, ids)
+        cached = self._plans.get(key)
+        if cached is not None and tuple(map(self.models.get, ids)) == cached[0]:
+            return cached[1]
+        plans = []
+        for (address, size, _), group in self._groups(register, ids).items():
+            table = self.table_of(group[0])
+            plans.append(GroupPlan(address, size, tuple(group), table[register], table.byte_order))
+        if len(self._plans) > 64:
+            self._plans.clear()
+        self._plans[key] = (tuple(self.models.get(s) for s in ids), plans)
+        return plans
+
     def sync_write(self, register: str, values: Mapping[int, int]) -> None:
         """Write ``values`` (servo ID -> value [register units]) to ``register`` of several servos in one
         Sync Write packet per (address, size) group; no status is returned."""
         with self.lock:
             self._check_open()
-            for (address, size, _), ids in self._groups(register, values).items():
-                data = {sid: self.table_of(sid).encode(register, values[sid]) for sid in ids}
-                self._sync_write(address, size, data)
+            for g in self._plan(register, tuple(values)):
+                self._sync_write_packed(g.address, g.size, g.ids, g.pack([values[sid] for sid in g.ids]))
+
+    def _sync_write_packed(self, address: int, size: int, ids: Sequence[int], param: bytes) -> None:
+        """One Sync Write of ``param`` (``ID DATA`` per servo); backends with a packet path override this."""
+        step = size + 1
+        self._sync_write(address, size, {param[i]: param[i + 1:i + step] for i in range(0, len(param), step)})
 
     def sync_read(self, register: str, ids: Iterable[int] | None = None, fast: bool | None = None) -> ReadResult:
         """Read ``register`` of several servos: Fast Sync Read where every model has it (``fast=False``:
@@ -297,20 +319,21 @@ class Bus(abc.ABC):
         out = ReadResult()
         with self.lock:
             self._check_open()
-            for (address, size, _), group in self._groups(register, ids).items():
+            for g in self._plan(register, tuple(ids)):
+                group = list(g.ids)
                 models = [self.models[s] for s in group]
                 if all(m.sync_read for m in models) and len(group) > 1:
                     replies: dict[int, RawReply] = {}
                     missing: dict[int, str] = {}
                     use_fast = all(m.fast_sync_read for m in models) and fast is not False
                     try:
-                        replies, missing = self._sync_read(address, size, group, use_fast)
+                        replies, missing = self._sync_read(g.address, g.size, group, use_fast)
                     except BusError as exc:
                         missing = {s: str(exc) for s in group}
                     if use_fast and missing:
                         self.counters.retries += 1
                         try:
-                            replies, missing = self._sync_read(address, size, group, False)
+                            replies, missing = self._sync_read(g.address, g.size, group, False)
                         except BusError as exc:
                             missing = {s: str(exc) for s in group}
                 else:
@@ -318,10 +341,10 @@ class Bus(abc.ABC):
                     for sid in group:
                         try:
                             replies[sid] = self._retry(f"read {register} of servo {sid}", self._read, sid,
-                                                       address, size)
+                                                       g.address, g.size)
                         except BusError as exc:
                             missing[sid] = str(exc)
-                self._merge(register, replies, missing, out)
+                self._merge(g, replies, missing, out)
         return out
 
     def bulk_read(self, items: Sequence[tuple[int, str]]) -> dict[tuple[int, str], int | None]:
@@ -364,17 +387,17 @@ class Bus(abc.ABC):
                     out[(sid, name)] = decode_value(reg, self.table_of(sid).byte_order, r.data)
         return out
 
-    def _merge(self, register: str, replies: Mapping[int, RawReply], missing: Mapping[int, str],
-                 out: ReadResult) -> None:
+    def _merge(self, g: GroupPlan, replies: Mapping[int, RawReply], missing: Mapping[int, str],
+               out: ReadResult) -> None:
         for sid, reply in replies.items():
-            reg = self.register(sid, register)
-            if len(reply.data) < reg.size:
-                out.missing[sid] = f"short reply ({len(reply.data)} of {reg.size} bytes)"
+            value = g.unpack(reply.data)
+            if value is None:
+                out.missing[sid] = f"short reply ({len(reply.data)} of {g.size} bytes)"
                 continue
             if reply.error and is_hardware_alarm(self.protocol, reply.error):
                 out.alarms[sid] = reply.error
                 self.alarms[sid] = reply.error
-            out.values[sid] = decode_value(reg, self.table_of(sid).byte_order, reply.data)
+            out.values[sid] = value
         for sid, why in missing.items():
             if sid not in out.values:
                 out.missing[sid] = why

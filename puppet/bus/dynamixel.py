@@ -12,6 +12,7 @@ from collections.abc import Mapping, Sequence
 import dynamixel_sdk as dxl
 
 from puppet.bus.base import RawReply
+from puppet.bus.frame import P2_MAX_ID, P2_MAX_LEN, SUCCESS, TIMEOUT, fast_segments, parse_p2, unstuff
 from puppet.bus.onebyte import OneByteBus
 from puppet.bus.sdk import DYNAMIXEL_CODES, SdkBus
 from puppet.bus.wire import sync_read_bytes
@@ -27,6 +28,7 @@ class DynamixelBus(SdkBus):
 
     family = "dynamixel"
     protocol = 2
+    _max_packet = P2_MAX_LEN
 
     def __init__(self, port: str, baud: int, models: Mapping[int, ServoModel] | None = None,
                  timeout: float = 0.02, retries: int = 2, name: str = "bus") -> None:
@@ -69,12 +71,24 @@ class DynamixelBus(SdkBus):
     def _sync_read(self, address: int, size: int, ids: Sequence[int],
                    fast: bool) -> tuple[dict[int, RawReply], dict[int, str]]:
         ids = list(ids)
-        result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids), fast)
-        self._call.check("sync read", result)
+        if self.frame_wire:
+            self._wire_send("sync read", self._packet_cache().sync_read(address, size, ids, fast))
+            deadline = self._deadline((11 + size) * len(ids))       # the SDK's syncReadTx timeout
+        else:
+            result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids), fast)
+            self._call.check("sync read", result)
         self.counters.bytes_tx += sync_read_bytes(self.protocol, len(ids), size)[0]
+        if not self.frame_wire:
+            if fast:
+                rx, result = self._call("fast sync read", self._ph.rxPacket, self._port, True)
+                ok = result == DYNAMIXEL_CODES.success
+                return self._split_fast(rx if ok else None, result == DYNAMIXEL_CODES.timeout, size, ids)
+            return self._collect("sync read", {sid: size for sid in ids})
         if fast:
-            return self._collect_fast(size, ids)
-        return self._collect("sync read", {sid: size for sid in ids})
+            result, raw = self._call("fast sync read", self._wire().receive, parse_p2, 0xFE, deadline)
+            return self._split_fast(raw if result == SUCCESS else None, result == TIMEOUT, size, ids)
+        receive, expired = self._wire_receiver("sync read", deadline, P2_MAX_ID, parse_p2)
+        return self._collect("sync read", {sid: size for sid in ids}, receive, expired)
 
     def _rx_status(self, what: str) -> tuple[list[int], int]:
         return self._call(what, self._ph.rxPacket, self._port, False)   # False: not a Fast Sync Read
@@ -82,34 +96,31 @@ class DynamixelBus(SdkBus):
     def _status(self, rx: list[int]) -> tuple[int, list[int], int]:
         return rx[P2_ID], rx[P2_PARAM + 1:P2_PARAM + 1 + self._length(rx) - 4], rx[P2_ERR]
 
-    def _collect_fast(self, size: int, ids: list[int]) -> tuple[dict[int, RawReply], dict[int, str]]:
-        """One combined Fast Sync Read status (ID 0xFE): segments ERR ID DATA CRC, in any order."""
-        rx, result = self._call("fast sync read", self._ph.rxPacket, self._port, True)
+    def _wire_status(self, rx: bytes) -> tuple[int, bytes, int]:
+        if b"\xff\xff\xfd\xfd" in rx:
+            rx = unstuff(rx)
+        return rx[P2_ID], rx[P2_PARAM + 1:P2_PARAM + 1 + (rx[P2_LEN_L] | (rx[P2_LEN_H] << 8)) - 4], rx[P2_ERR]
+
+    def _split_fast(self, rx: bytes | list[int] | None, timed_out: bool, size: int,
+                    ids: list[int]) -> tuple[dict[int, RawReply], dict[int, str]]:
+        """One combined Fast Sync Read status (ID 0xFE; ``None``: none arrived intact): segments ERR ID DATA
+        CRC, in any order."""
         self.counters.transactions += 1
-        if result != DYNAMIXEL_CODES.success or rx[P2_ID] != 0xFE:
-            why = "no reply" if result == DYNAMIXEL_CODES.timeout else "corrupt combined reply"
+        if rx is None or rx[P2_ID] != 0xFE:
+            why = "no reply" if timed_out else "corrupt combined reply"
             return {}, {sid: why for sid in ids}
         self.counters.bytes_rx += len(rx)
         replies: dict[int, RawReply] = {}
         errors: dict[int, str] = {}
-        i = P2_PARAM
         wanted = set(ids)
-        crc, done = 0, 0
-        while i + size + 4 <= len(rx):
-            sid, crc_at = rx[i + 1], i + 2 + size
-            # every segment carries the CRC of the packet so far (earlier CRCs included); the SDK checks
-            # only the last one. Running CRC: each byte is fed once.
-            crc = self._ph.updateCRC(crc, rx[done:crc_at], crc_at - done)
-            done = crc_at
-            crc_ok = crc == rx[crc_at] | (rx[crc_at + 1] << 8)
+        for err, sid, data, crc_ok in fast_segments(bytes(rx), size):
             if crc_ok and sid in wanted and sid not in replies:
-                if rx[i] & 0x7F:
+                if err & 0x7F:
                     # an error number (not the alert bit): the segment's data is padding, not a value; a
                     # normal Sync Read reports such a servo missing, and so does this
-                    errors[sid] = f"status error {rx[i] & 0x7F} in its fast sync read segment"
+                    errors[sid] = f"status error {err & 0x7F} in its fast sync read segment"
                 else:
-                    replies[sid] = RawReply(bytes(rx[i + 2:crc_at]), rx[i])
-            i += size + 4
+                    replies[sid] = RawReply(data, err)
         return replies, {sid: errors.get(sid, "absent from the fast sync read reply")
                          for sid in ids if sid not in replies}
 

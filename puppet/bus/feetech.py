@@ -42,10 +42,17 @@ class FeetechBus(OneByteBus):
     def _sync_read(self, address: int, size: int, ids: Sequence[int],
                    fast: bool) -> tuple[dict[int, RawReply], dict[int, str]]:
         ids = list(ids)
-        result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids))
-        self._call.check("sync read", result)
+        if self.frame_wire:
+            self._wire_send("sync read", self._packet_cache().sync_read(address, size, ids, False))
+            deadline = self._deadline((6 + size) * len(ids))        # the SDK's syncReadTx timeout
+        else:
+            result = self._call("sync read", self._ph.syncReadTx, self._port, address, size, ids, len(ids))
+            self._call.check("sync read", result)
         self.counters.bytes_tx += sync_read_bytes(self.protocol, len(ids), size)[0]
-        return self._collect("sync read", {sid: size for sid in ids})
+        if not self.frame_wire:
+            return self._collect("sync read", {sid: size for sid in ids})
+        receive, expired = self._wire_receiver("sync read", deadline)
+        return self._collect("sync read", {sid: size for sid in ids}, receive, expired)
 
     def _reboot(self, sid: int) -> None:
         self._restart(sid)

@@ -7,13 +7,15 @@ and turns any exception into a ``BusOperationError`` naming the bus and the oper
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
+import time
 from dataclasses import dataclass
 from typing import Any
 
 import serial
 
 from puppet.bus.base import OPEN_BUSES, Bus, RawReply
+from puppet.bus.frame import CORRUPT, ONEBYTE_MAX_LEN, TIMEOUT, PacketCache, Wire, parse_onebyte
 from puppet.bus.port import make_port_handler
 from puppet.bus.wire import sync_write_bytes
 from puppet.errors import BusOperationError, BusTimeoutError, PuppetError
@@ -27,10 +29,11 @@ class ResultCodes:
     timeout: int
     corrupt: int
     busy: int
+    tx_error: int
 
 
-DYNAMIXEL_CODES = ResultCodes(success=0, timeout=-3001, corrupt=-3002, busy=-1000)
-SCSERVO_CODES = ResultCodes(success=0, timeout=-6, corrupt=-7, busy=-1)
+DYNAMIXEL_CODES = ResultCodes(success=0, timeout=-3001, corrupt=-3002, busy=-1000, tx_error=-2000)
+SCSERVO_CODES = ResultCodes(success=0, timeout=-6, corrupt=-7, busy=-1, tx_error=-4)
 
 
 class SdkCall:
@@ -74,11 +77,57 @@ class SdkCall:
 class SdkBus(Bus):
     """A ``Bus`` whose transactions go through a vendor SDK packet handler: subclasses call ``_open`` from
     their ``__init__``, which sets ``self._ph`` (packet handler), ``self._port`` (port handler) and
-    ``self._call`` (``SdkCall``)."""
+    ``self._call`` (``SdkCall``).
+
+    The frame's packets — Sync Write and (Fast) Sync Read — take the lean path of ``puppet.bus.frame`` (the
+    same bytes, one system call each) unless ``frame_wire`` is False, which sends them through the SDK."""
 
     _ph: Any
     _port: Any
     _call: SdkCall
+    #: Sync Write / (Fast) Sync Read through ``puppet.bus.frame`` (False: through the vendor SDK)
+    frame_wire: bool = True
+    _max_packet: int = ONEBYTE_MAX_LEN
+    _wire_obj: Wire | None = None
+    _packets: PacketCache | None = None
+
+    def _wire(self) -> Wire:
+        """The raw I/O of the open port (rebuilt when the SDK reopened its serial object)."""
+        w = self._wire_obj
+        if w is None or w.ser is not self._port.ser:
+            w = self._wire_obj = Wire(self._port.ser)
+        return w
+
+    def _packet_cache(self) -> PacketCache:
+        if self._packets is None:
+            self._packets = PacketCache(self.protocol)
+        return self._packets
+
+    def _wire_send(self, what: str, packet: bytes) -> None:
+        """Send one instruction on the lean path (the SDK's length check, its error containment)."""
+        if len(packet) > self._max_packet:
+            self._call.check(what, self._call.codes.tx_error)
+        self._call(what, self._wire().send, packet)
+
+    def _deadline(self, packet_length: int) -> float:
+        """When a reply of ``packet_length`` bytes times out (the SDK port's ``setPacketTimeout``, armed now):
+        its wire time plus the bus timeout, on ``time.perf_counter``."""
+        port = self._port
+        return time.perf_counter() + (port.tx_time_per_byte * packet_length + port.timeout_ms) / 1000.0
+
+    def _wire_status(self, rx: bytes) -> tuple[int, bytes, int]:
+        """A received status packet's (ID, parameter bytes, error byte) (one-byte-length framing here)."""
+        return rx[2], rx[5:5 + rx[3] - 2], rx[4]
+
+    def _wire_receiver(self, what: str, deadline: float, max_id: int = 0xFD, parse: Any = parse_onebyte):
+        """``(receive, expired)`` for ``_collect`` on the lean path."""
+        wire = self._wire()
+
+        def receive(_what: str) -> tuple[bytes, str]:
+            result, rx = self._call(what, wire.receive, parse, max_id, deadline)
+            return rx, result
+
+        return receive, lambda: time.perf_counter() > deadline
 
     def _open(self, sdk_port_handler: type, packet_handler: Any, codes: ResultCodes) -> None:
         """Open the port (``make_port_handler``) and set ``_port``, ``_ph`` and ``_call``. A bus whose port
@@ -108,7 +157,6 @@ class SdkBus(Bus):
     def stray_bytes(self, wait: float) -> int:
         """Bytes that arrive within ``wait`` [s] after the last reply was taken (a second servo answering
         to the same ID with another return delay shows up here)."""
-        import time
         time.sleep(wait)
         with self.lock:
             self._check_open()
@@ -140,26 +188,34 @@ class SdkBus(Bus):
         """A status packet's (ID, parameter bytes, error byte) (framing-specific)."""
         raise NotImplementedError
 
-    def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
-        """Read status packets until every ID in ``sizes`` (ID -> data size) answered or the timeout the SDK
-        armed expires; packets are attributed by their ID, so one missing servo does not cost the others'
-        data. Returns (replies by ID, missing ID -> reason)."""
+    def _collect(self, what: str, sizes: Mapping[int, int], receive: Any = None,
+                 expired: Any = None) -> tuple[dict[int, RawReply], dict[int, str]]:
+        """Read status packets until every ID in ``sizes`` (ID -> data size) answered or the timeout armed at
+        the instruction expires; packets are attributed by their ID, so one missing servo does not cost the
+        others' data. ``receive``/``expired``: the lean path's (``_wire_receiver``), else the SDK's. Returns
+        (replies by ID, missing ID -> reason)."""
         replies: dict[int, RawReply] = {}
         pending = dict(sizes)
         last = "no reply"
+        lean = receive is not None
         while pending:
-            rx, result = self._rx_status(what)
-            if result == self._call.codes.timeout:
+            if lean:
+                rx, result = receive(what)
+                timeout, ok = result == TIMEOUT, result != CORRUPT
+            else:
+                rx, result = self._rx_status(what)
+                timeout, ok = result == self._call.codes.timeout, result == self._call.codes.success
+            if timeout:
                 last = f"no reply within {1000 * self.timeout:.0f} ms"
                 break
-            if result != self._call.codes.success:
+            if not ok:
                 self.counters.corrupt += 1
                 last = "corrupt reply"
-                if self._port.isPacketTimeout():
+                if (expired() if lean else self._port.isPacketTimeout()):
                     break
                 continue
             self.counters.bytes_rx += len(rx)
-            sid, params, error = self._status(rx)
+            sid, params, error = self._wire_status(rx) if lean else self._status(rx)
             if sid in pending:
                 replies[sid] = RawReply(bytes(params[:pending.pop(sid)]), error)
         self.counters.transactions += 1
@@ -169,11 +225,16 @@ class SdkBus(Bus):
 
     def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
         """One broadcast Sync Write of ``size`` bytes at ``address``: servo ID -> its data bytes."""
-        param: list[int] = []
-        for sid, b in data.items():
-            param.append(sid)
-            param.extend(b)
-        result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param, len(param))
-        self._call.check("sync write", result)
+        self._sync_write_packed(address, size, list(data), b"".join(bytes((sid,)) + bytes(b)
+                                                                   for sid, b in data.items()))
+
+    def _sync_write_packed(self, address: int, size: int, ids: Sequence[int], param: bytes) -> None:
+        """One broadcast Sync Write of ``param`` (``ID DATA`` per servo, ``size`` data bytes each)."""
+        if self.frame_wire:
+            self._wire_send("sync write", self._packet_cache().sync_write(address, size, param))
+        else:
+            result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, list(param),
+                                len(param))
+            self._call.check("sync write", result)
         self.counters.transactions += 1
-        self.counters.bytes_tx += sync_write_bytes(self.protocol, len(data), size)
+        self.counters.bytes_tx += sync_write_bytes(self.protocol, len(ids), size)
