@@ -332,4 +332,6 @@ class Wire:
             had = len(buf)
             if not self.fill(deadline, start + end - had) or len(buf) == had:
                 if time.perf_counter() >= deadline:
-                    return (TIMEOUT if len(buf) == start else CORRUPT), b""
+                    partial = len(buf) > start
+                    self.pos = len(buf)         # the SDK drops a partial packet with its timeout
+                    return (CORRUPT if partial else TIMEOUT), b""
