@@ -330,8 +330,8 @@ class Wire:
                 return (SUCCESS, bytes(buf[start:end])) if state == OK else (CORRUPT, b"")
             self.pos = start
             had = len(buf)
-            if not self.fill(deadline, start + end - had) or len(buf) == had:
-                if time.perf_counter() >= deadline:
-                    partial = len(buf) > start
-                    self.pos = len(buf)         # the SDK drops a partial packet with its timeout
-                    return (CORRUPT if partial else TIMEOUT), b""
+            got = self.fill(deadline, start + end - had) and len(buf) > had
+            if not got and time.perf_counter() >= deadline:
+                partial = len(buf) > start
+                self.pos = len(buf)         # the SDK drops a partial packet with its timeout
+                return (CORRUPT if partial else TIMEOUT), b""

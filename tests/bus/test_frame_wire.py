@@ -66,7 +66,8 @@ def test_crc16_is_the_sdks_update_crc():
 def test_emanual_and_feetech_examples():
     cache = PacketCache(2)
     # e-Manual 2.0: Fast Sync Read of Present Position from IDs 3, 7, 4; Sync Write of Goal Position 150 / 170
-    assert cache.sync_read(132, 4, [3, 7, 4], True) == bytes.fromhex("FF FF FD 00 FE 0A 00 8A 84 00 04 00 03 07 04 20 F2")
+    assert cache.sync_read(132, 4, [3, 7, 4], True) == bytes.fromhex(
+        "FF FF FD 00 FE 0A 00 8A 84 00 04 00 03 07 04 20 F2")
     param = bytes.fromhex("01 96 00 00 00 02 AA 00 00 00")
     assert cache.sync_write(116, 4, param) == bytes.fromhex(
         "FF FF FD 00 FE 11 00 83 74 00 04 00 01 96 00 00 00 02 AA 00 00 00 82 87")
