@@ -323,11 +323,12 @@ class Wire:
         while True:
             state, start, end = parse(buf, self.pos, max_id)
             if state != MORE:
+                packet = bytes(buf[start:end]) if state == OK else b""
                 self.pos = end
-                if end > 4096:
+                if end > 4096:          # a long stream of packets: drop what was taken
                     del buf[:end]
                     self.pos = 0
-                return (SUCCESS, bytes(buf[start:end])) if state == OK else (CORRUPT, b"")
+                return (SUCCESS, packet) if state == OK else (CORRUPT, b"")
             self.pos = start
             had = len(buf)
             got = self.fill(deadline, start + end - had) and len(buf) > had
