@@ -9,6 +9,7 @@ import threading
 import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from puppet.bus.plan import GroupPlan
 from puppet.errors import BusError, BusOperationError, BusTimeoutError, ServoStatusError
@@ -53,8 +54,7 @@ class ReadResult:
     alarms: dict[int, int] = field(default_factory=dict)
 
 
-@dataclass
-class RawReply:
+class RawReply(NamedTuple):
     """A raw status: data bytes and the error byte (backends -> base)."""
 
     data: bytes
@@ -291,7 +291,9 @@ class Bus(abc.ABC):
         plans = []
         for (address, size, _), group in self._groups(register, ids).items():
             table = self.table_of(group[0])
-            plans.append(GroupPlan(address, size, tuple(group), table[register], table.byte_order))
+            models = [self.models[sid] for sid in group]
+            plans.append(GroupPlan(address, size, tuple(group), table[register], table.byte_order,
+                                   all(m.sync_read for m in models), all(m.fast_sync_read for m in models)))
         if len(self._plans) > 64:
             self._plans.clear()
         self._plans[key] = (tuple(self.models.get(s) for s in ids), plans)
@@ -321,11 +323,10 @@ class Bus(abc.ABC):
             self._check_open()
             for g in self._plan(register, tuple(ids)):
                 group = list(g.ids)
-                models = [self.models[s] for s in group]
-                if all(m.sync_read for m in models) and len(group) > 1:
+                if g.sync_read and len(group) > 1:
                     replies: dict[int, RawReply] = {}
                     missing: dict[int, str] = {}
-                    use_fast = all(m.fast_sync_read for m in models) and fast is not False
+                    use_fast = g.fast_sync_read and fast is not False
                     try:
                         replies, missing = self._sync_read(g.address, g.size, group, use_fast)
                     except BusError as exc:
@@ -389,8 +390,8 @@ class Bus(abc.ABC):
 
     def _merge(self, g: GroupPlan, replies: Mapping[int, RawReply], missing: Mapping[int, str],
                out: ReadResult) -> None:
-        for sid, reply in replies.items():
-            value = g.unpack(reply.data)
+        values = g.unpack_all([r.data for r in replies.values()])
+        for (sid, reply), value in zip(replies.items(), values):
             if value is None:
                 out.missing[sid] = f"short reply ({len(reply.data)} of {g.size} bytes)"
                 continue

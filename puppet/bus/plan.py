@@ -20,12 +20,18 @@ class GroupPlan:
     ids: tuple[int, ...]
     reg: Register
     byte_order: str
+    sync_read: bool = True          # every model of the group has Sync Read
+    fast_sync_read: bool = False    # ... and Fast Sync Read
     _fmt: str = field(init=False, repr=False)
+    _code: str = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         code = _CODES.get(self.size)
-        fmt = "" if code is None else ("<" if self.byte_order == "little" else ">") + ("B" + code) * len(self.ids)
+        order = "<" if self.byte_order == "little" else ">"
+        fmt = "" if code is None else order + ("B" + code) * len(self.ids)
         object.__setattr__(self, "_fmt", fmt)
+        read = "" if code is None else order + (code.lower() if self.reg.sign == "twos" else code)
+        object.__setattr__(self, "_code", read)
 
     def pack(self, values: list[int]) -> bytes:
         """``ID DATA`` for each servo of ``ids`` with its value [register units] (``values`` in ``ids`` order);
@@ -44,6 +50,19 @@ class GroupPlan:
                 values = [(-v) | bit if v < 0 else v for v in values]
         flat = [x for pair in zip(self.ids, values) for x in pair]
         return struct.pack(self._fmt, *flat)
+
+    def unpack_all(self, datas: list[bytes]) -> list[int | None]:
+        """``unpack`` of each of ``datas``, with one ``struct`` call when every one has ``size`` bytes."""
+        size, code = self.size, self._code
+        if not code or any(len(d) != size for d in datas):
+            return [self.unpack(d) for d in datas]
+        values = list(struct.unpack(code[0] + code[1] * len(datas), b"".join(datas)))
+        sign = self.reg.sign
+        if sign[0] == "b":
+            bit = 1 << int(sign[1:])
+            if any(v & bit for v in values):
+                values = [-(v & ~bit) if v & bit else v for v in values]
+        return values  # type: ignore[return-value]
 
     def unpack(self, data: bytes) -> int | None:
         """The value [register units] in the first ``size`` bytes of ``data`` (as ``decode_value``); ``None``

@@ -4,6 +4,7 @@ log as the record of what reached the servos."""
 from __future__ import annotations
 
 import random
+import re
 import time
 
 import dynamixel_sdk as dxl
@@ -290,3 +291,34 @@ def test_frame_over_a_pty_reaches_the_servos(fs, make_sim, model, driver, protoc
             assert reads[-1]["instruction"] == ("fast_sync_read" if protocol == 2 else "sync_read")
     finally:
         server.close()
+
+
+# ---------------------------------------------------------------------------------------------- values
+def _registers():
+    from puppet.servos.tables import _tables
+    return [(t.byte_order, r) for t in _tables().values() for r in t.registers.values()]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(_registers()), st.data())
+def test_group_plans_encode_and_decode_as_the_tables_do(reg_order, data):
+    """``GroupPlan.pack``/``unpack_all`` (one ``struct`` call per group) against ``encode_value``/``decode_value``
+    on every register of every table: the same bytes, the same values, the same error for a value that does
+    not fit."""
+    from puppet.bus.plan import GroupPlan
+    from puppet.servos.tables import RegisterValueError, decode_value, encode_value
+    order, reg = reg_order
+    ids = data.draw(st.lists(st.integers(0, 252), min_size=1, max_size=8, unique=True))
+    lo, hi = reg.limits
+    values = data.draw(st.lists(st.integers(lo - 2, hi + 2), min_size=len(ids), max_size=len(ids)))
+    plan = GroupPlan(reg.address, reg.size, tuple(ids), reg, order)
+    try:
+        expected = b"".join(bytes((i,)) + encode_value(reg, order, v) for i, v in zip(ids, values))
+    except RegisterValueError as exc:
+        with pytest.raises(RegisterValueError, match=re.escape(str(exc))):
+            plan.pack(values)
+        return
+    assert plan.pack(values) == expected
+    chunks = [expected[k * (reg.size + 1) + 1:(k + 1) * (reg.size + 1)] for k in range(len(ids))]
+    assert plan.unpack_all(chunks) == [decode_value(reg, order, c) for c in chunks]
+    assert plan.unpack_all([chunks[0][:-1]]) == [None]
