@@ -50,7 +50,8 @@ def test_model_over_transport(fs, make_sim, transport, model, driver, protocol):
     closers = []
     try:
         url = _url(fs, sim, transport, closers)
-        with _open(sim, driver, protocol, model, url) as bus:
+        # a pty/TCP server thread shares this process's GIL: a patient reply budget on a loaded machine
+        with _open(sim, driver, protocol, model, url, timeout=0.02 if transport == "inprocess" else 0.1) as bus:
             m = get_model(model)
             # ping / scan
             p = bus.ping(2)
