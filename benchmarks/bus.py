@@ -3,8 +3,9 @@
 A frame is one Sync Write of goal positions plus one (Fast) Sync Read of present positions. Per case (servo
 model, servo count, baud, transport) and in the same run:
 * ``wire bound``: the frame's bytes (instruction and status packets) x 10 bits / baud;
-* ``puppet bus``: ``Bus.sync_write`` + ``Bus.sync_read`` on puppet's lean frame path (``puppet/bus/frame.py``),
-  with Fast Sync Read where the model has it and with a normal Sync Read;
+* ``puppet bus``: ``Bus.sync_write`` + ``Bus.sync_read`` in ``Bus.batched`` on puppet's lean frame path
+  (``puppet/bus/frame.py``: both packets in one write), with Fast Sync Read where the model has it and with a
+  normal Sync Read;
 * ``puppet bus, SDK path``: the same calls with ``bus.frame_wire = False`` (packets through the vendor SDK:
   what puppet did before the lean path);
 * ``puppet stream``: ``LiveRig.stream`` at the runtime's rate limit (safety layer, presence, torque guard —
@@ -105,8 +106,9 @@ def loop_puppet(model: str, url: str, n: int, baud: int, frames: int, repeats: i
         misses = [0]
 
         def frame() -> None:
-            bus.sync_write("goal_position", goals)
-            misses[0] += len(bus.sync_read("present_position", ids, fast=fast).missing)
+            with bus.batched():           # the goals leave in one write with the read (lean path only)
+                bus.sync_write("goal_position", goals)
+                misses[0] += len(bus.sync_read("present_position", ids, fast=fast).missing)
         return timed(frame, frames, repeats), misses[0]
 
 

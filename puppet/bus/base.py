@@ -5,9 +5,10 @@ control tables (data), retries within bounds and raises ``PuppetError``s only.
 from __future__ import annotations
 
 import abc
+import contextlib
 import threading
 import weakref
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -311,6 +312,11 @@ class Bus(abc.ABC):
         """One Sync Write of ``param`` (``ID DATA`` per servo); backends with a packet path override this."""
         step = size + 1
         self._sync_write(address, size, {param[i]: param[i + 1:i + step] for i in range(0, len(param), step)})
+
+    def batched(self, on_sent: Callable[[], None] | None = None) -> contextlib.AbstractContextManager[None]:
+        """A block whose Sync Write may leave together with the next instruction (backends with a frame
+        path: ``SdkBus.batched``); here: nothing is held, ``on_sent`` is not called."""
+        return contextlib.nullcontext()
 
     def sync_read(self, register: str, ids: Iterable[int] | None = None, fast: bool | None = None) -> ReadResult:
         """Read ``register`` of several servos: Fast Sync Read where every model has it (``fast=False``:

@@ -7,7 +7,8 @@ and turns any exception into a ``BusOperationError`` naming the bus and the oper
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+import contextlib
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -45,10 +46,13 @@ class SdkCall:
         self.port = port_handler
         self.codes = codes
         self.timeout = timeout
+        self.before: Callable[[], None] | None = None     # runs first (the bus sends what it holds)
 
     def __call__(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
         """``fn(*args)``; any exception becomes ``BusOperationError``; ``port.is_using`` is always reset."""
         try:
+            if self.before is not None:
+                self.before()
             return fn(*args)
         except PuppetError:
             raise
@@ -90,6 +94,41 @@ class SdkBus(Bus):
     _max_packet: int = ONEBYTE_MAX_LEN
     _wire_obj: Wire | None = None
     _packets: PacketCache | None = None
+    _holding = False
+    _held = b""
+    _on_sent: Callable[[], None] | None = None
+
+    @contextlib.contextmanager
+    def batched(self, on_sent: Callable[[], None] | None = None) -> Iterator[None]:
+        """Within the block, a Sync Write on the frame path is held and leaves in one write together with
+        the next instruction (the frame's Sync Read): one system call and one wake-up of the other end
+        instead of two. Whatever is still held leaves when the block ends, and before any other transaction.
+        ``on_sent()`` is called right after the write that carried the held packets returned."""
+        with self.lock:
+            if not self.frame_wire or self._holding:
+                yield
+                return
+            self._holding, self._on_sent = True, on_sent
+            try:
+                yield
+            finally:
+                self._holding = False
+                try:
+                    self._call("sync write", lambda: None)      # sends what is held (``before``)
+                finally:
+                    self._held, self._on_sent = b"", None
+
+    def _flush_held(self) -> None:
+        """Send held packets now (before any other transaction)."""
+        if self._held:
+            packet, self._held = self._held, b""
+            self._wire().send(packet)
+            self._sent_held()
+
+    def _sent_held(self) -> None:
+        callback, self._on_sent = self._on_sent, None
+        if callback is not None:
+            callback()
 
     def _wire(self) -> Wire:
         """The raw I/O of the open port (rebuilt when the SDK reopened its serial object)."""
@@ -107,6 +146,11 @@ class SdkBus(Bus):
         """Send one instruction on the lean path (the SDK's length check, its error containment)."""
         if len(packet) > self._max_packet:
             self._call.check(what, self._call.codes.tx_error)
+        if self._held:                                   # the held Sync Write leaves with this packet
+            packet, self._held = self._held + packet, b""
+            self._call(what, self._wire().send, packet)
+            self._sent_held()
+            return
         self._call(what, self._wire().send, packet)
 
     def _deadline(self, packet_length: int) -> float:
@@ -140,6 +184,7 @@ class SdkBus(Bus):
             raise
         self._ph = packet_handler
         self._call = SdkCall(self.name, self.port, self._port, codes, self.timeout)
+        self._call.before = self._flush_held
 
     def _close_port(self) -> None:
         self._call("close", self._port.closePort)
@@ -231,7 +276,11 @@ class SdkBus(Bus):
     def _sync_write_packed(self, address: int, size: int, ids: Sequence[int], param: bytes) -> None:
         """One broadcast Sync Write of ``param`` (``ID DATA`` per servo, ``size`` data bytes each)."""
         if self.frame_wire:
-            self._wire_send("sync write", self._packet_cache().sync_write(address, size, param))
+            packet = self._packet_cache().sync_write(address, size, param)
+            if self._holding and len(packet) <= self._max_packet:
+                self._held += packet
+            else:
+                self._wire_send("sync write", packet)
         else:
             result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, list(param),
                                 len(param))

@@ -663,10 +663,16 @@ class LiveRig:
         ids = self._ids(name)
         if not ids:
             return self.now(), BusRead()
-        sent = self._send_goals(name, bus, {sid: ticks[dof] for sid, dof in ids.items() if dof not in withheld})
+        goals = {sid: ticks[dof] for sid, dof in ids.items() if dof not in withheld}
         if not read_back:
-            return sent, BusRead()
-        return sent, self._read_bus(name, bus)
+            return self._send_goals(name, bus, goals), BusRead()
+        # the goals leave in one write with the position read (``Bus.batched``); ``sent`` is when that write
+        # returned (the slew cap counts from there), not when the goals were handed to the bus
+        stamp: list[float] = []
+        with bus.batched(lambda: stamp.append(self.now())):
+            sent = self._send_goals(name, bus, goals)
+            read = self._read_bus(name, bus)
+        return (stamp[0] if stamp else sent), read
 
     def _guard_frame(self, stats: StreamStats, recover: bool, rearmed: dict[str, float]) -> set[str]:
         """The torque guard of one stream frame (see ``_torque_guard``): count what it found; with

@@ -322,3 +322,52 @@ def test_group_plans_encode_and_decode_as_the_tables_do(reg_order, data):
     chunks = [expected[k * (reg.size + 1) + 1:(k + 1) * (reg.size + 1)] for k in range(len(ids))]
     assert plan.unpack_all(chunks) == [decode_value(reg, order, c) for c in chunks]
     assert plan.unpack_all([chunks[0][:-1]]) == [None]
+
+
+# ---------------------------------------------------------------------------------------------- batching
+def test_batched_goals_leave_in_one_write_with_the_read(fs, make_sim):
+    """In ``Bus.batched`` the Sync Write is held and goes out in the same write as the Sync Read: one system
+    call per frame; the simulator still sees (and logs) the two packets in order, the goals applied."""
+    sim = make_sim([("XL430-W250", i) for i in range(1, 5)], timing="realistic")
+    server = fs.serve_pty(sim)
+    try:
+        with _open(server.path, "XL430-W250", "dynamixel", 2, range(1, 5), True, timeout=0.05) as bus:
+            bus.torque(True)
+            wire = bus._wire()
+            sends, real = [], wire.send
+            wire.send = lambda packet: (sends.append(packet), real(packet))[1]
+            stamps = []
+            goals = {i: 2048 + 10 * i for i in range(1, 5)}
+            with bus.batched(lambda: stamps.append(len(sends))):
+                bus.sync_write("goal_position", goals)
+                assert sends == [] and stamps == []             # held
+                res = bus.sync_read("present_position")
+            assert not res.missing and len(sends) == 1 and stamps == [1]
+            assert sends[0] == (PacketCache(2).sync_write(116, 4, b"".join(bytes((i,)) + v.to_bytes(4, "little")
+                                                                           for i, v in goals.items()))
+                                + PacketCache(2).sync_read(132, 4, [1, 2, 3, 4], True))
+            log = [(r["instruction"], r["values"]) for r in sim.log_records[-2:]]
+            assert log == [("sync_write", {str(i): v for i, v in goals.items()}), ("fast_sync_read", None)]
+            assert {i: sim.servo(i).read("goal_position") for i in goals} == goals
+            bus.torque(False)
+    finally:
+        server.close()
+
+
+def test_held_goals_leave_before_any_other_transaction_and_at_the_end(make_sim):
+    sim = make_sim([("STS3215", i) for i in (1, 2)])
+    with _open(sim, "STS3215", "feetech", "sts", (1, 2), True) as bus:
+        with bus.batched():
+            bus.sync_write("goal_position", {1: 2000, 2: 2100})
+            assert bus.read(1, "goal_position") == 2000         # a single read (SDK): the goals went first
+        assert [r["instruction"] for r in sim.log_records[-2:]] == ["sync_write", "read"]
+        sent = []
+        with bus.batched(lambda: sent.append(True)):
+            bus.sync_write("goal_position", {1: 2050, 2: 2150})
+        assert sent == [True] and sim.log_records[-1]["instruction"] == "sync_write"
+        assert bus.read(2, "goal_position") == 2150
+        bus.frame_wire = False                                   # the SDK path holds nothing
+        with bus.batched(lambda: sent.append(False)):
+            bus.sync_write("goal_position", {1: 2048, 2: 2048})
+            assert sim.servo(1).read("goal_position") == 2048
+        assert sent == [True]
