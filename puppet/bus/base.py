@@ -74,6 +74,11 @@ class BusCounters:
     bytes_rx: int = 0
 
 
+class WriteFailedError(BusOperationError):
+    """A write that carried goals held by ``Bus.batched`` failed (the port is gone, say): it is raised from
+    whatever operation sent it, never turned into a read's missing servos."""
+
+
 #: every Bus not yet closed (tests check that none leak)
 OPEN_BUSES: "weakref.WeakSet[Bus]" = weakref.WeakSet()
 
@@ -184,6 +189,8 @@ class Bus(abc.ABC):
                 self.counters.retries += 1
             try:
                 return fn(*args)
+            except WriteFailedError:
+                raise
             except BusTimeoutError as exc:
                 self.counters.timeouts += 1
                 last = exc
@@ -335,12 +342,16 @@ class Bus(abc.ABC):
                     use_fast = g.fast_sync_read and fast is not False
                     try:
                         replies, missing = self._sync_read(g.address, g.size, group, use_fast)
+                    except WriteFailedError:
+                        raise
                     except BusError as exc:
                         missing = {s: str(exc) for s in group}
                     if use_fast and missing:
                         self.counters.retries += 1
                         try:
                             replies, missing = self._sync_read(g.address, g.size, group, False)
+                        except WriteFailedError:
+                            raise
                         except BusError as exc:
                             missing = {s: str(exc) for s in group}
                 else:
@@ -349,6 +360,8 @@ class Bus(abc.ABC):
                         try:
                             replies[sid] = self._retry(f"read {register} of servo {sid}", self._read, sid,
                                                        g.address, g.size)
+                        except WriteFailedError:
+                            raise
                         except BusError as exc:
                             missing[sid] = str(exc)
                 self._merge(g, replies, missing, out)
@@ -374,6 +387,8 @@ class Bus(abc.ABC):
                 if len(batch) > 1 and all(self.models[sid].bulk_read for sid, _ in batch):
                     try:
                         replies, _missing = self._bulk_read([(s, r.address, r.size) for s, _, r in regs])
+                    except WriteFailedError:
+                        raise
                     except BusError:
                         replies = {}
                 else:
@@ -382,6 +397,8 @@ class Bus(abc.ABC):
                         try:
                             replies[sid] = self._retry(f"read {name} of servo {sid}", self._read, sid,
                                                        reg.address, reg.size)
+                        except WriteFailedError:
+                            raise
                         except BusError:
                             pass
                 for sid, name, reg in regs:

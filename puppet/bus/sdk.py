@@ -15,11 +15,11 @@ from typing import Any
 
 import serial
 
-from puppet.bus.base import OPEN_BUSES, Bus, RawReply
+from puppet.bus.base import OPEN_BUSES, Bus, RawReply, WriteFailedError
 from puppet.bus.frame import CORRUPT, ONEBYTE_MAX_LEN, TIMEOUT, PacketCache, Wire, parse_onebyte
 from puppet.bus.port import make_port_handler
 from puppet.bus.wire import sync_write_bytes
-from puppet.errors import BusOperationError, BusTimeoutError, PuppetError
+from puppet.errors import BusError, BusOperationError, BusTimeoutError, PuppetError
 
 
 @dataclass(frozen=True)
@@ -122,7 +122,10 @@ class SdkBus(Bus):
         """Send held packets now (before any other transaction)."""
         if self._held:
             packet, self._held = self._held, b""
-            self._wire().send(packet)
+            try:
+                self._wire().send(packet)
+            except (serial.SerialException, OSError) as exc:
+                raise WriteFailedError(f"bus {self.name!r}: sync write: port {self.port} failed: {exc}") from None
             self._sent_held()
 
     def _sent_held(self) -> None:
@@ -148,7 +151,10 @@ class SdkBus(Bus):
             self._call.check(what, self._call.codes.tx_error)
         if self._held:                                   # the held Sync Write leaves with this packet
             packet, self._held = self._held + packet, b""
-            self._call(what, self._wire().send, packet)
+            try:
+                self._call("sync write", self._wire().send, packet)
+            except BusError as exc:     # the goals' write failed: never reported as a read's missing servos
+                raise WriteFailedError(str(exc)) from None
             self._sent_held()
             return
         self._call(what, self._wire().send, packet)

@@ -371,3 +371,18 @@ def test_held_goals_leave_before_any_other_transaction_and_at_the_end(make_sim):
             bus.sync_write("goal_position", {1: 2048, 2: 2048})
             assert sim.servo(1).read("goal_position") == 2048
         assert sent == [True]
+
+
+def test_a_vanished_port_fails_the_batched_goal_write_not_the_read(fs, make_sim):
+    """The write that carries held goals fails when the port is gone: that is raised (as the SDK path raised it
+    from ``sync_write``), not reported as servos missing from the read."""
+    from puppet.errors import BusOperationError
+    sim = make_sim([("XL430-W250", i) for i in (1, 2)])
+    server = fs.serve_pty(sim)
+    with _open(server.path, "XL430-W250", "dynamixel", 2, (1, 2), True, timeout=0.05) as bus:
+        assert not bus.sync_read("present_position").missing
+        server.close()
+        with pytest.raises(BusOperationError, match="sync write"):
+            with bus.batched():
+                bus.sync_write("goal_position", {1: 2048, 2: 2048})
+                bus.sync_read("present_position")
