@@ -15,8 +15,9 @@ model, servo count, baud, transport) and in the same run:
   normal Sync Read; pty only: it opens device paths).
 Transports: ``pty`` (``python -m firmware_sim`` in its own process, realistic timing; CPU is this process
 only) and ``inproc`` (``sim://``, the simulator in this process: CPU includes the simulator's work).
-Return Delay Time 0 on every servo. Each loop runs ``--repeats`` times (default 3): ratio = fps / bound fps
-and CPU ms per frame are printed as min–max over the repeats.
+Return Delay Time 0 on every servo. Each loop runs ``--repeats`` times (default 3), the repeats interleaved
+(loop A, B, C, A, B, C, ...) so a change of machine load hits every loop alike: ratio = fps / bound fps and
+CPU ms per frame are printed as min–max over the repeats.
 
 Run: ``python benchmarks/bus.py [--quick] [--frames N] [--repeats N]`` (``--quick``: 16 servos at 1 Mbps,
 pty, both models). Prints ``uptime`` before and after.
@@ -224,22 +225,33 @@ def run_case(model: str, n: int, baud: int, transport: str, frames: int, repeats
     has_fast = get_model(model).fast_sync_read
     normal = frame_wire_time(protocol, baud, n, size, size, sync_read=True, fast=False)
     fast = frame_wire_time(protocol, baud, n, size, size, sync_read=True, fast=True) if has_fast else normal
-    rows: list[tuple[str, float, list[tuple[float, float]], int]] = []
+    loops: list[tuple[str, float, Callable[[], tuple[list[tuple[float, float]], int]]]] = [
+        ("puppet bus (fast sync)" if has_fast else "puppet bus (sync read)", fast,
+         lambda: loop_puppet(model, url, n, baud, frames, 1, fast=True))]
+    if has_fast:
+        loops.append(("puppet bus (sync read)", normal, lambda: loop_puppet(model, url, n, baud, frames, 1,
+                                                                             fast=False)))
+    loops.append(("puppet bus, SDK path", fast, lambda: loop_puppet(model, url, n, baud, frames, 1, fast=True,
+                                                                     lean=False)))
+    limit = [0.0]
+
+    def stream() -> tuple[list[tuple[float, float]], int]:
+        res, misses, limit[0] = loop_stream(model, url, n, baud, frames, 1)
+        return res, misses
+    loops.append(("puppet stream", math.nan, stream))
+    loops.append(("SDK bare (sync read)", normal, lambda: loop_sdk(model, url, n, baud, frames, 1, sim)))
+    if transport == "pty" and rustypot is not None:
+        loops.append(("rustypot (sync read)", normal, lambda: loop_rustypot(model, url, n, baud, frames, 1)))
+    elif transport == "pty":
+        print(f"{'':>47} rustypot: not installed (pip install -e '.[bench]')")
+    results: dict[str, tuple[list[tuple[float, float]], int]] = {name: ([], 0) for name, _, _ in loops}
     try:
-        rows.append(("puppet bus (fast sync)" if has_fast else "puppet bus (sync read)", fast,
-                     *loop_puppet(model, url, n, baud, frames, repeats, fast=True)))
-        if has_fast:
-            rows.append(("puppet bus (sync read)", normal,
-                         *loop_puppet(model, url, n, baud, frames, repeats, fast=False)))
-        rows.append(("puppet bus, SDK path", fast,
-                     *loop_puppet(model, url, n, baud, frames, repeats, fast=True, lean=False)))
-        res, misses, limit = loop_stream(model, url, n, baud, frames, repeats)
-        rows.append(("puppet stream", 1.0 / limit, res, misses))
-        rows.append(("SDK bare (sync read)", normal, *loop_sdk(model, url, n, baud, frames, repeats, sim)))
-        if transport == "pty" and rustypot is not None:
-            rows.append(("rustypot (sync read)", normal, *loop_rustypot(model, url, n, baud, frames, repeats)))
-        elif transport == "pty":
-            print(f"{'':>47} rustypot: not installed (pip install -e '.[bench]')")
+        for _ in range(repeats):            # repeats interleaved: a load change hits every loop alike
+            for name, _, fn in loops:
+                res, err = fn()
+                results[name] = (results[name][0] + res, results[name][1] + err)
+        rows = [(name, 1.0 / limit[0] if name == "puppet stream" else bound, *results[name])
+                for name, bound, _ in loops]
         for name, bound, res, err in rows:
             ratios = [fps * bound for fps, _ in res]
             print(f"{model:<11} {n:>3} {baud // 1000:>5}k {transport:<6} {name:<24} {1000 * bound:>6.2f} "
