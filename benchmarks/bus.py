@@ -33,6 +33,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -44,14 +45,16 @@ from puppet.bus import open_bus  # noqa: E402
 from puppet.bus.wire import frame_wire_time  # noqa: E402
 from puppet.servos import get_model  # noqa: E402
 
+rustypot: Any
 try:
     import rustypot
 except ImportError:                 # the bench extra is not installed: rows say so
     rustypot = None
 
 #: model -> (driver, protocol, goal address, position address, register size, rustypot controller name)
-MODELS = {"XL430-W250": ("dynamixel", 2, 116, 132, 4, "Xl430PyController"),
-          "STS3215": ("feetech", "sts", 42, 56, 2, "Sts3215PyController")}
+MODELS: dict[str, tuple[str, int | str, int, int, int, str]] = {
+    "XL430-W250": ("dynamixel", 2, 116, 132, 4, "Xl430PyController"),
+    "STS3215": ("feetech", "sts", 42, 56, 2, "Sts3215PyController")}
 TIMEOUT = 0.02
 
 
@@ -102,7 +105,7 @@ def loop_puppet(model: str, url: str, n: int, baud: int, frames: int, repeats: i
     m = get_model(model)
     ids = list(range(1, n + 1))
     with open_bus(driver, protocol, url, baud, {i: m for i in ids}, timeout=TIMEOUT) as bus:
-        bus.frame_wire = lean
+        bus.frame_wire = lean  # type: ignore[attr-defined]
         goals = {i: 2048 for i in ids}
         misses = [0]
 

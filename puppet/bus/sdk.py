@@ -7,9 +7,9 @@ and turns any exception into a ``BusOperationError`` naming the bus and the oper
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping, Sequence
 import contextlib
 import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
