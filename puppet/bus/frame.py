@@ -199,7 +199,9 @@ class PacketCache:
 def parse_p2(buf: bytearray, pos: int, max_id: int) -> tuple[int, int, int]:
     """One step of dynamixel_sdk's Protocol 2.0 ``rxPacket`` over ``buf[pos:]``: ``(OK, start, end)`` for a
     packet with a good CRC, ``(BAD, start, end)`` for one with a bad CRC (consumed, as the SDK does), or
-    ``(MORE, start, need)``: wait for ``need`` bytes from ``start`` (garbage before ``start`` dropped)."""
+    ``(MORE, start, need)``: wait for ``need`` bytes from ``start`` (garbage before ``start`` dropped).
+    ``buf[start:end]`` is what the SDK's ``rxPacket`` returns: the packet, plus what it had read beyond a
+    packet shorter than its 11-byte minimum."""
     end = len(buf)
     while True:
         if end - pos < 11:
@@ -223,7 +225,8 @@ def parse_p2(buf: bytearray, pos: int, max_id: int) -> tuple[int, int, int]:
             return MORE, pos, wait
         crc_at = pos + wait - 2
         good = crc16(memoryview(buf)[pos:crc_at]) == buf[crc_at] | (buf[crc_at + 1] << 8)
-        return (OK if good else BAD), pos, pos + wait
+        # the SDK has read at least 11 bytes by now and keeps (or drops) all of them with this packet
+        return (OK if good else BAD), pos, pos + max(wait, 11)
 
 
 def parse_onebyte(buf: bytearray, pos: int, max_id: int = 0xFD) -> tuple[int, int, int]:
@@ -244,7 +247,7 @@ def parse_onebyte(buf: bytearray, pos: int, max_id: int = 0xFD) -> tuple[int, in
         if end - pos < wait:
             return MORE, pos, wait
         good = (~sum(memoryview(buf)[pos + 2:pos + wait - 1])) & 0xFF == buf[pos + wait - 1]
-        return (OK if good else BAD), pos, pos + wait
+        return (OK if good else BAD), pos, pos + max(wait, 6)     # at least 6 bytes read (see parse_p2)
 
 
 # ---------------------------------------------------------------------------------------------- port I/O

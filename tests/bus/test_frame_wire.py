@@ -10,7 +10,7 @@ import time
 import dynamixel_sdk as dxl
 import pytest
 import scservo_sdk as scs
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from puppet.bus import open_bus
@@ -191,6 +191,7 @@ def _compare(data, sdk_rx, parse, max_id, fix=lambda rx: rx):
 
 @settings(max_examples=300, deadline=None)
 @given(_pieces(lambda sid, params, err: p2_status(sid, params, err, stuffed=bool(err & 1))), st.booleans())
+@example(bytes.fromhex("FF FF FD 00 01 02 00 55 00 00 00 FF FF FD 00 02 04 00 55 00 DB 39"), False)  # LEN < 4
 def test_p2_receive_parses_any_stream_as_the_sdk_does(data, fast):
     ph = dxl.PacketHandler(2.0)
     _compare(data, lambda port: ph.rxPacket(port, fast), parse_p2, 0xFE if fast else 0xFC,
@@ -199,6 +200,8 @@ def test_p2_receive_parses_any_stream_as_the_sdk_does(data, fast):
 
 @settings(max_examples=300, deadline=None)
 @given(_pieces(onebyte_status))
+@example(bytes.fromhex("FF FF 00 00 00 FF FF 00 02 00 FD FF FF 00 03 00 00 FC"))   # LEN 0: the SDK has read 6
+@example(bytes.fromhex("FF FF 00 00 00 00"))
 def test_onebyte_receive_parses_any_stream_as_the_sdk_does(data):
     ph = scs.protocol_packet_handler()
     _compare(data, ph.rxPacket, parse_onebyte, 0xFD)
