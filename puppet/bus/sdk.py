@@ -7,16 +7,19 @@ and turns any exception into a ``BusOperationError`` naming the bus and the oper
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import contextlib
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import serial
 
-from puppet.bus.base import OPEN_BUSES, Bus, RawReply
+from puppet.bus.base import OPEN_BUSES, Bus, RawReply, WriteFailedError
+from puppet.bus.frame import CORRUPT, ONEBYTE_MAX_LEN, TIMEOUT, PacketCache, Wire, parse_onebyte
 from puppet.bus.port import make_port_handler
 from puppet.bus.wire import sync_write_bytes
-from puppet.errors import BusOperationError, BusTimeoutError, PuppetError
+from puppet.errors import BusError, BusOperationError, BusTimeoutError, PuppetError
 
 
 @dataclass(frozen=True)
@@ -27,10 +30,11 @@ class ResultCodes:
     timeout: int
     corrupt: int
     busy: int
+    tx_error: int
 
 
-DYNAMIXEL_CODES = ResultCodes(success=0, timeout=-3001, corrupt=-3002, busy=-1000)
-SCSERVO_CODES = ResultCodes(success=0, timeout=-6, corrupt=-7, busy=-1)
+DYNAMIXEL_CODES = ResultCodes(success=0, timeout=-3001, corrupt=-3002, busy=-1000, tx_error=-2000)
+SCSERVO_CODES = ResultCodes(success=0, timeout=-6, corrupt=-7, busy=-1, tx_error=-4)
 
 
 class SdkCall:
@@ -42,10 +46,13 @@ class SdkCall:
         self.port = port_handler
         self.codes = codes
         self.timeout = timeout
+        self.before: Callable[[], None] | None = None     # runs first (the bus sends what it holds)
 
     def __call__(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
         """``fn(*args)``; any exception becomes ``BusOperationError``; ``port.is_using`` is always reset."""
         try:
+            if self.before is not None:
+                self.before()
             return fn(*args)
         except PuppetError:
             raise
@@ -74,11 +81,103 @@ class SdkCall:
 class SdkBus(Bus):
     """A ``Bus`` whose transactions go through a vendor SDK packet handler: subclasses call ``_open`` from
     their ``__init__``, which sets ``self._ph`` (packet handler), ``self._port`` (port handler) and
-    ``self._call`` (``SdkCall``)."""
+    ``self._call`` (``SdkCall``).
+
+    The frame's packets — Sync Write and (Fast) Sync Read — take the lean path of ``puppet.bus.frame`` (the
+    same bytes, one system call each) unless ``frame_wire`` is False, which sends them through the SDK."""
 
     _ph: Any
     _port: Any
     _call: SdkCall
+    #: Sync Write / (Fast) Sync Read through ``puppet.bus.frame`` (False: through the vendor SDK)
+    frame_wire: bool = True
+    _max_packet: int = ONEBYTE_MAX_LEN
+    _wire_obj: Wire | None = None
+    _packets: PacketCache | None = None
+    _holding = False
+    _held = b""
+    _on_sent: Callable[[], None] | None = None
+
+    @contextlib.contextmanager
+    def batched(self, on_sent: Callable[[], None] | None = None) -> Iterator[None]:
+        """Within the block, a Sync Write on the frame path is held and leaves in one write together with
+        the next instruction (the frame's Sync Read): one system call and one wake-up of the other end
+        instead of two. Whatever is still held leaves when the block ends, and before any other transaction.
+        ``on_sent()`` is called right after the write that carried the held packets returned."""
+        with self.lock:
+            if not self.frame_wire or self._holding:
+                yield
+                return
+            self._holding, self._on_sent = True, on_sent
+            try:
+                yield
+            finally:
+                self._holding = False
+                try:
+                    self._call("sync write", lambda: None)      # sends what is held (``before``)
+                finally:
+                    self._held, self._on_sent = b"", None
+
+    def _flush_held(self) -> None:
+        """Send held packets now (before any other transaction)."""
+        if self._held:
+            packet, self._held = self._held, b""
+            try:
+                self._wire().send(packet)
+            except (serial.SerialException, OSError) as exc:
+                raise WriteFailedError(f"bus {self.name!r}: sync write: port {self.port} failed: {exc}") from None
+            self._sent_held()
+
+    def _sent_held(self) -> None:
+        callback, self._on_sent = self._on_sent, None
+        if callback is not None:
+            callback()
+
+    def _wire(self) -> Wire:
+        """The raw I/O of the open port (rebuilt when the SDK reopened its serial object)."""
+        w = self._wire_obj
+        if w is None or w.ser is not self._port.ser:
+            w = self._wire_obj = Wire(self._port.ser)
+        return w
+
+    def _packet_cache(self) -> PacketCache:
+        if self._packets is None:
+            self._packets = PacketCache(self.protocol)
+        return self._packets
+
+    def _wire_send(self, what: str, packet: bytes) -> None:
+        """Send one instruction on the lean path (the SDK's length check, its error containment)."""
+        if len(packet) > self._max_packet:
+            self._call.check(what, self._call.codes.tx_error)
+        if self._held:                                   # the held Sync Write leaves with this packet
+            packet, self._held = self._held + packet, b""
+            try:
+                self._call("sync write", self._wire().send, packet)
+            except BusError as exc:     # the goals' write failed: never reported as a read's missing servos
+                raise WriteFailedError(str(exc)) from None
+            self._sent_held()
+            return
+        self._call(what, self._wire().send, packet)
+
+    def _deadline(self, packet_length: int) -> float:
+        """When a reply of ``packet_length`` bytes times out (the SDK port's ``setPacketTimeout``, armed now):
+        its wire time plus the bus timeout, on ``time.perf_counter``."""
+        port = self._port
+        return time.perf_counter() + (port.tx_time_per_byte * packet_length + port.timeout_ms) / 1000.0
+
+    def _wire_status(self, rx: bytes) -> tuple[int, bytes, int]:
+        """A received status packet's (ID, parameter bytes, error byte) (one-byte-length framing here)."""
+        return rx[2], rx[5:5 + rx[3] - 2], rx[4]
+
+    def _wire_receiver(self, what: str, deadline: float, max_id: int = 0xFD, parse: Any = parse_onebyte):
+        """``(receive, expired)`` for ``_collect`` on the lean path."""
+        wire = self._wire()
+
+        def receive(_what: str) -> tuple[bytes, str]:
+            result, rx = self._call(what, wire.receive, parse, max_id, deadline)
+            return rx, result
+
+        return receive, lambda: time.perf_counter() > deadline
 
     def _open(self, sdk_port_handler: type, packet_handler: Any, codes: ResultCodes) -> None:
         """Open the port (``make_port_handler``) and set ``_port``, ``_ph`` and ``_call``. A bus whose port
@@ -91,6 +190,7 @@ class SdkBus(Bus):
             raise
         self._ph = packet_handler
         self._call = SdkCall(self.name, self.port, self._port, codes, self.timeout)
+        self._call.before = self._flush_held
 
     def _close_port(self) -> None:
         self._call("close", self._port.closePort)
@@ -108,7 +208,6 @@ class SdkBus(Bus):
     def stray_bytes(self, wait: float) -> int:
         """Bytes that arrive within ``wait`` [s] after the last reply was taken (a second servo answering
         to the same ID with another return delay shows up here)."""
-        import time
         time.sleep(wait)
         with self.lock:
             self._check_open()
@@ -140,26 +239,34 @@ class SdkBus(Bus):
         """A status packet's (ID, parameter bytes, error byte) (framing-specific)."""
         raise NotImplementedError
 
-    def _collect(self, what: str, sizes: Mapping[int, int]) -> tuple[dict[int, RawReply], dict[int, str]]:
-        """Read status packets until every ID in ``sizes`` (ID -> data size) answered or the timeout the SDK
-        armed expires; packets are attributed by their ID, so one missing servo does not cost the others'
-        data. Returns (replies by ID, missing ID -> reason)."""
+    def _collect(self, what: str, sizes: Mapping[int, int], receive: Any = None,
+                 expired: Any = None) -> tuple[dict[int, RawReply], dict[int, str]]:
+        """Read status packets until every ID in ``sizes`` (ID -> data size) answered or the timeout armed at
+        the instruction expires; packets are attributed by their ID, so one missing servo does not cost the
+        others' data. ``receive``/``expired``: the lean path's (``_wire_receiver``), else the SDK's. Returns
+        (replies by ID, missing ID -> reason)."""
         replies: dict[int, RawReply] = {}
         pending = dict(sizes)
         last = "no reply"
+        lean = receive is not None
         while pending:
-            rx, result = self._rx_status(what)
-            if result == self._call.codes.timeout:
+            if lean:
+                rx, result = receive(what)
+                timeout, ok = result == TIMEOUT, result != CORRUPT
+            else:
+                rx, result = self._rx_status(what)
+                timeout, ok = result == self._call.codes.timeout, result == self._call.codes.success
+            if timeout:
                 last = f"no reply within {1000 * self.timeout:.0f} ms"
                 break
-            if result != self._call.codes.success:
+            if not ok:
                 self.counters.corrupt += 1
                 last = "corrupt reply"
-                if self._port.isPacketTimeout():
+                if (expired() if lean else self._port.isPacketTimeout()):
                     break
                 continue
             self.counters.bytes_rx += len(rx)
-            sid, params, error = self._status(rx)
+            sid, params, error = self._wire_status(rx) if lean else self._status(rx)
             if sid in pending:
                 replies[sid] = RawReply(bytes(params[:pending.pop(sid)]), error)
         self.counters.transactions += 1
@@ -169,11 +276,20 @@ class SdkBus(Bus):
 
     def _sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> None:
         """One broadcast Sync Write of ``size`` bytes at ``address``: servo ID -> its data bytes."""
-        param: list[int] = []
-        for sid, b in data.items():
-            param.append(sid)
-            param.extend(b)
-        result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, param, len(param))
-        self._call.check("sync write", result)
+        self._sync_write_packed(address, size, list(data), b"".join(bytes((sid,)) + bytes(b)
+                                                                   for sid, b in data.items()))
+
+    def _sync_write_packed(self, address: int, size: int, ids: Sequence[int], param: bytes) -> None:
+        """One broadcast Sync Write of ``param`` (``ID DATA`` per servo, ``size`` data bytes each)."""
+        if self.frame_wire:
+            packet = self._packet_cache().sync_write(address, size, param)
+            if self._holding and len(packet) <= self._max_packet:
+                self._held += packet
+            else:
+                self._wire_send("sync write", packet)
+        else:
+            result = self._call("sync write", self._ph.syncWriteTxOnly, self._port, address, size, list(param),
+                                len(param))
+            self._call.check("sync write", result)
         self.counters.transactions += 1
-        self.counters.bytes_tx += sync_write_bytes(self.protocol, len(data), size)
+        self.counters.bytes_tx += sync_write_bytes(self.protocol, len(ids), size)
