@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import random
 import threading
 import time
@@ -16,7 +17,7 @@ from firmware_sim.engines.dxl2 import Dxl2Engine
 from firmware_sim.engines.feetech import FeetechEngine
 from firmware_sim.errors import SimClosedError, SimConfigError, SimError
 from firmware_sim.memory import decode
-from firmware_sim.servo import SimServo
+from firmware_sim.servo import ROSTER_EPOCH, SimServo
 from firmware_sim.servo_ax import AxServo
 from firmware_sim.servo_dxl2 import DxlServo
 from firmware_sim.servo_feetech import FeetechServo
@@ -46,6 +47,20 @@ def lookup(url: str) -> "SimBus":
 
 def _baud_matches(a: float, b: float) -> bool:
     return abs(a - b) <= 0.03 * b
+
+
+class Roster:
+    """Who hears the host at one baud, cached while no servo's presence changes (``ROSTER_EPOCH``) and bus
+    time stays in ``[t_lo, t_hi)`` (``t_hi``: the next end of a boot time)."""
+
+    __slots__ = ("epoch", "t_lo", "t_hi", "listeners", "by_id", "unique")
+
+    def __init__(self, epoch: int, t_lo: float, t_hi: float, listeners: list[SimServo]) -> None:
+        self.epoch, self.t_lo, self.t_hi, self.listeners = epoch, t_lo, t_hi, listeners
+        self.by_id: dict[int, list[SimServo]] = {}       # ID -> its listeners, in bus order
+        for s in listeners:
+            self.by_id.setdefault(s.id, []).append(s)
+        self.unique = all(len(group) == 1 for group in self.by_id.values())   # no two listeners share an ID
 
 
 class Endpoint:
@@ -153,6 +168,7 @@ class SimBus:
             servo.plugged = bool(plugged)
             self.servos.append(servo)
         self._by_id: dict[int, SimServo] = {}
+        self._rosters: dict[int | None, Roster] = {}
         self._engine = _ENGINE[self.family](self, byte_timeout)
         self._endpoints: list[Endpoint] = []
         self._faults: list[dict[str, Any]] = []
@@ -213,6 +229,17 @@ class SimBus:
         tol = 0.03 * host_baud
         return [s for s in self.servos if s.plugged and not s.silent and t >= s.boot_until
                 and abs(s.host_baud() - host_baud) <= tol]
+
+    def roster(self, host_baud: int | None, t: float) -> Roster:
+        """The servos that hear the host at ``host_baud`` at bus time ``t`` [s] (``listeners``), with their
+        ID map; rebuilt only when a servo's presence changed since, or at the end of a boot time."""
+        r = self._rosters.get(host_baud)
+        epoch = ROSTER_EPOCH[0]
+        if r is not None and r.epoch == epoch and r.t_lo <= t < r.t_hi:
+            return r
+        t_hi = min((s.boot_until for s in self.servos if s.boot_until > t), default=math.inf)
+        r = self._rosters[host_baud] = Roster(epoch, t, t_hi, self.listeners(host_baud, t))
+        return r
 
     # ------------------------------------------------------------------ hands and cables
     @property
@@ -495,6 +522,10 @@ class SimBus:
                     if "volts" not in params:
                         raise SimConfigError("inject('voltage') needs volts=...")
                     s.force_voltage(float(params["volts"]), t)
+
+    def faults_pending(self) -> bool:
+        """True while a one-shot reply fault (drop, corrupt, delay, noise) waits for its reply."""
+        return bool(self._faults)
 
     def _take(self, kind: str, sid: int) -> dict[str, Any] | None:
         if not self._faults:

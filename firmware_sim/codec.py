@@ -3,6 +3,8 @@ shared by Dynamixel 1.0 and Feetech. Independent of the vendor SDKs (tests check
 """
 from __future__ import annotations
 
+import sys
+from array import array
 from collections.abc import Iterable, Sequence
 
 P2_HEADER = b"\xff\xff\xfd\x00"
@@ -21,11 +23,37 @@ def _crc_table() -> list[int]:
 
 
 _CRC_TABLE = _crc_table()
+_CRC_TABLE16: list[int] = []             # two bytes at a time, built at the first long CRC (~40 ms)
+_SWAP = sys.byteorder == "little"
+
+
+def _crc_table16() -> list[int]:
+    """CRC of the 16-bit register XORed with two message bytes (``crc ^ (b0 << 8 | b1)``) -> new CRC: the
+    register is exactly one 16-bit step wide, so one lookup advances it by two bytes."""
+    t8 = _CRC_TABLE
+    table = []
+    for hi in range(256):
+        th = t8[hi]
+        base, x = (th & 0xFF) << 8, th >> 8
+        table += [base ^ t8[lo ^ x] for lo in range(256)]
+    return table
 
 
 def crc16(data: Iterable[int], crc: int = 0) -> int:
-    """CRC-16/BUYPASS (poly 0x8005, init 0, no reflection) used by Dynamixel Protocol 2.0."""
+    """CRC-16/BUYPASS (poly 0x8005, init 0, no reflection) used by Dynamixel Protocol 2.0; ``crc``: the CRC of
+    the bytes before ``data`` (to continue a running CRC)."""
     table = _CRC_TABLE
+    if isinstance(data, (bytes, bytearray, memoryview)) and len(data) >= 8:
+        t16 = _CRC_TABLE16 or _CRC_TABLE16.extend(_crc_table16()) or _CRC_TABLE16
+        n = len(data)
+        words = array("H", bytes(data[:n & ~1]))
+        if _SWAP:
+            words.byteswap()                     # big-endian pairs: the first byte is the high one
+        for w in words:
+            crc = t16[crc ^ w]
+        if n & 1:
+            crc = ((crc << 8) ^ table[((crc >> 8) ^ data[-1]) & 0xFF]) & 0xFFFF
+        return crc
     for b in data:
         crc = ((crc << 8) ^ table[((crc >> 8) ^ b) & 0xFF]) & 0xFFFF
     return crc

@@ -8,14 +8,12 @@ does when Profile Acceleration is 0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 from firmware_sim.errors import SimConfigError
 
 INF = math.inf
 
 
-@dataclass
 class Profile:
     """Piecewise constant-acceleration trajectory.
 
@@ -26,14 +24,28 @@ class Profile:
         kind: profile type for Moving Status: "trapezoid", "triangle", "rectangle", "step", "velocity".
     """
 
-    t0: float
-    p0: float
-    segments: list[tuple[float, float, float]] = field(default_factory=list)
-    v_end: float = 0.0
-    kind: str = "step"
+    __slots__ = ("t0", "p0", "segments", "v_end", "kind", "_end")
 
-    def __post_init__(self) -> None:
-        self._end = self.t0 + sum(d for d, _, _ in self.segments)
+    def __init__(self, t0: float, p0: float, segments: list[tuple[float, float, float]] | None = None,
+                 v_end: float = 0.0, kind: str = "step") -> None:
+        self.t0 = t0
+        self.p0 = p0
+        self.segments = segments = [] if segments is None else segments
+        self.v_end = v_end
+        self.kind = kind
+        self._end = t0 + sum([seg[0] for seg in segments]) if segments else t0 + 0
+
+    def __repr__(self) -> str:
+        return (f"Profile(t0={self.t0!r}, p0={self.p0!r}, segments={self.segments!r}, v_end={self.v_end!r}, "
+                f"kind={self.kind!r})")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Profile):
+            return NotImplemented
+        return (self.t0, self.p0, self.segments, self.v_end, self.kind) == \
+            (other.t0, other.p0, other.segments, other.v_end, other.kind)
+
+    __hash__ = None  # type: ignore[assignment]
 
     @property
     def duration(self) -> float:
@@ -46,7 +58,9 @@ class Profile:
 
     def state(self, t: float) -> tuple[float, float, float]:
         """Position [ticks], velocity [ticks/s] and acceleration [ticks/s^2] at time ``t`` [s]."""
-        tau = max(0.0, t - self.t0)
+        tau = t - self.t0
+        if tau < 0.0:
+            tau = 0.0
         p = self.p0
         for dur, v0, acc in self.segments:
             if tau <= dur:

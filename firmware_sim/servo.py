@@ -29,6 +29,11 @@ THERMAL_TAU_S = 30.0
 THERMAL_STEP_S = 0.02
 PUSH_HOLD_S = 0.5
 
+#: bumped whenever a servo's presence on a bus may change (plugged, silent, boot time, ID or baud register):
+#: a bus rebuilds its cached rosters (who hears the host, servos by ID) when it differs from theirs
+ROSTER_EPOCH = [0]
+_ROSTER_REGS = frozenset({"id", "baud_rate"})
+
 
 class SimServo:
     """A servo on a :class:`~firmware_sim.bus.SimBus` (use ``bus.servo(id)``).
@@ -103,6 +108,36 @@ class SimServo:
         self._refresh(t)
 
     # ------------------------------------------------------------------ public API
+    @property
+    def silent(self) -> bool:
+        """Deaf and mute, state kept (``SimBus.silence``)."""
+        return self._silent
+
+    @silent.setter
+    def silent(self, on: bool) -> None:
+        self._silent = on
+        ROSTER_EPOCH[0] += 1
+
+    @property
+    def plugged(self) -> bool:
+        """False: powered off, off the bus (``SimBus.unplug``)."""
+        return self._plugged
+
+    @plugged.setter
+    def plugged(self, on: bool) -> None:
+        self._plugged = on
+        ROSTER_EPOCH[0] += 1
+
+    @property
+    def boot_until(self) -> float:
+        """Bus time [s] before which a rebooting servo is still booting (deaf and mute)."""
+        return self._boot_until
+
+    @boot_until.setter
+    def boot_until(self, t: float) -> None:
+        self._boot_until = t
+        ROSTER_EPOCH[0] += 1
+
     @property
     def id(self) -> int:
         """Present ID register value."""
@@ -221,6 +256,7 @@ class SimServo:
         """``mem`` was written directly: drop the decoded-value cache."""
         self._cache.clear()
         self._check_due = True
+        ROSTER_EPOCH[0] += 1
 
     def _written(self, names) -> None:
         """Registers ``names`` were written in ``mem``: drop their cached values (and derived ones)."""
@@ -231,12 +267,16 @@ class SimServo:
                 cache.pop(key, None)
             if name in _CONDITION_LIMITS:
                 self._check_due = True
+            if name in _ROSTER_REGS:
+                ROSTER_EPOCH[0] += 1
 
     def _set(self, name: str, value: int) -> None:
         self._cache.pop(name, None)
         if name in _DERIVED:
             for key in _DERIVED[name]:
                 self._cache.pop(key, None)
+            if name in _ROSTER_REGS:
+                ROSTER_EPOCH[0] += 1
         _, writer, mask, reg = self._codec[name]
         if writer is not None:
             writer.pack_into(self.mem, reg.addr, int(value) & mask)
@@ -503,10 +543,11 @@ _CONDITION_LIMITS = frozenset({"shutdown", "min_voltage_limit", "max_voltage_lim
                                "unloading_condition", "alarm_led"})
 #: register -> the cached derived values ("@...") computed from it
 _DERIVED: dict[str, tuple[str, ...]] = {
-    "drive_mode": ("@frame", "@motion"), "homing_offset": ("@frame",), "operating_mode": ("@frame",),
+    "drive_mode": ("@frame", "@motion"), "homing_offset": ("@frame",), "operating_mode": ("@frame", "@goal"),
     "moving_threshold": ("@frame",), "profile_velocity": ("@motion",), "profile_acceleration": ("@motion",),
     "acceleration_limit": ("@motion",), "velocity_limit": ("@motion",),
-    "min_voltage_limit": ("@volts",), "max_voltage_limit": ("@volts",), "baud_rate": ("@baud",)}
+    "min_voltage_limit": ("@volts",), "max_voltage_limit": ("@volts",), "baud_rate": ("@baud",), "id": (),
+    "bus_watchdog": ("@goal",), "min_position_limit": ("@goal",), "max_position_limit": ("@goal",)}
 
 
 def _codecs(registers, big_endian: bool) -> dict[str, tuple[struct.Struct | None, struct.Struct | None, int, Register]]:

@@ -191,6 +191,7 @@ class Engine:
         self.bus = bus
         self.framer = self.framer_type(byte_timeout)
         self._received: dict[int, tuple[int, int]] = {}
+        self._roster: Any = None         # the bus's roster for the packet being executed
         self._t = 0.0                    # reception time [s] of the packet being executed
 
     def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:

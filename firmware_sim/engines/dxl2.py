@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
-from firmware_sim.codec import BROADCAST, p2_fast_status, p2_status, unstuff
+from firmware_sim.codec import BROADCAST, crc16, p2_fast_status, p2_status, unstuff
 from firmware_sim.engines.base import Emission, Engine, P2Framer, Txn, p2_crc_ok, record
 from firmware_sim.servo import ACCESS, LENGTH, LIMIT, RANGE
 
@@ -30,16 +30,21 @@ class Dxl2Engine(Engine):
 
     framer_type = P2Framer
 
+    def __init__(self, bus, byte_timeout: float | None) -> None:
+        super().__init__(bus, byte_timeout)
+        self._handlers = {inst: getattr(self, f"_{name}") for inst, name in NAMES.items()}
+
     # ------------------------------------------------------------------ dispatch
     def process(self, pkt: bytes, t: float, host_baud: int | None) -> Txn:
         dev_id = pkt[4]
         self._t = t
-        listeners: list["DxlServo"] = self.bus.listeners(host_baud, t)  # type: ignore[assignment]
+        roster = self._roster = self.bus.roster(host_baud, t)
+        listeners: list["DxlServo"] = roster.listeners  # type: ignore[assignment]
         if not p2_crc_ok(pkt):
             inst = pkt[7] if len(pkt) > 9 else -1
             txn = Txn(t, record(t, PROTOCOL, NAMES.get(inst, f"0x{inst & 0xFF:02X}"), [dev_id], ok=False))
             if dev_id != BROADCAST:
-                addressed = self._sync([s for s in listeners if s.id == dev_id], t)
+                addressed = self._sync(roster.by_id.get(dev_id, []), t)  # type: ignore[arg-type]
                 txn.slots = self._unicast(addressed, inst, lambda s: (CRC, b""))
             return txn
         body = unstuff(pkt[7:-2])
@@ -47,10 +52,10 @@ class Dxl2Engine(Engine):
         name = NAMES.get(inst, f"0x{inst:02X}")
         txn = Txn(t, record(t, PROTOCOL, name, [dev_id]))
         targets: Sequence["DxlServo"] = listeners if dev_id == BROADCAST else \
-            [s for s in listeners if s.id == dev_id]
+            roster.by_id.get(dev_id, [])  # type: ignore[assignment]
         for s in targets:
             s.note_rx(t)                # physics advances lazily: each handler syncs the servos it touches
-        handler = getattr(self, f"_{name}", None)
+        handler = self._handlers.get(inst) if inst in NAMES else None
         if handler is None:
             if dev_id != BROADCAST:
                 txn.slots = self._unicast(targets, inst, lambda s: (INSTRUCTION, b""))
@@ -198,6 +203,9 @@ class Dxl2Engine(Engine):
 
     def _group_read(self, txn: Txn, targets, items: list[tuple[int, int, int]], inst: int, fast: bool) -> None:
         """Sync/Bulk Read (normal: one status per ID in request order; fast: one chained packet)."""
+        if fast and self._roster.unique and not self.bus.faults_pending() and self.bus.latency_timer == 0:
+            self._fast_chain(txn, items, inst)
+            return
         by_id: dict[int, list["DxlServo"]] = {}
         for s in targets:
             by_id.setdefault(s.id, []).append(s)
@@ -236,6 +244,38 @@ class Dxl2Engine(Engine):
                 slot.append(Emission(s, alt[pos:pos + seg_len], chain=True))
             txn.slots.append(slot)
             pos += seg_len
+
+    def _fast_chain(self, txn: Txn, items: list[tuple[int, int, int]], inst: int) -> None:
+        """Fast Sync/Bulk Read when no two listeners share an ID and no reply fault is pending: the chain
+        built in one pass, as one emission (the links follow each other without a gap: the same bytes at the
+        same times as one emission per link)."""
+        by_id = self._roster.by_id
+        t = txn.t
+        announced = 1 + sum(n + 4 for _, _, n in items)
+        out = bytearray(b"\xff\xff\xfd\x00\xfe")
+        out += bytes((announced & 0xFF, announced >> 8, 0x55))
+        crc = crc16(out)
+        first = None
+        should_reply, read_one = self._should_reply, self._read_one
+        for sid, addr, length in items:
+            group = by_id.get(sid)
+            if group is None:
+                break                                     # the chain stops at a missing device
+            s = group[0]
+            if not s.spec.facts["fast_read"] or not should_reply(s, inst):
+                break
+            s.sync(t)
+            err, data = read_one(s, addr, length)
+            seg = bytes((err | s.status_error(), sid)) + (bytes(length) if err else data)
+            crc = crc16(seg, crc)
+            tail = bytes((crc & 0xFF, crc >> 8))
+            out += seg
+            out += tail
+            crc = crc16(tail, crc)
+            if first is None:
+                first = s
+        if first is not None:
+            txn.slots.append([Emission(first, bytes(out), chain=True)])
 
     def _sync_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float, fast: bool = False) -> None:
         if dev_id != BROADCAST or len(params) < 5:
