@@ -31,6 +31,8 @@ _ENGINE = {"dynamixel2": Dxl2Engine, "dynamixel1": Dxl1Engine, "feetech": Feetec
 _NOISE_DIRECTIONS = ("to_host", "to_servos")
 _MAX_ID = {"dynamixel2": 252, "dynamixel1": 253, "feetech": 253}
 
+_ID_TEXT = tuple(str(i) for i in range(256))
+
 _REGISTRY: "weakref.WeakValueDictionary[str, SimBus]" = weakref.WeakValueDictionary()
 _COUNTER = itertools.count(1)
 
@@ -327,6 +329,23 @@ class SimBus:
             if reg is not None and reg.size == len(data):
                 return decode(reg, bytes(data), s.big_endian)
         return bytes(data).hex()
+
+    def decode_values(self, addr: int, data: dict[int, bytes]) -> dict[str, int | str]:
+        """``decode_value`` of each ``{id: bytes}`` item, keyed by the ID as text (log helper)."""
+        out: dict[str, int | str] = {}
+        decoders: dict[int, Callable[[bytes], int | str]] = {}      # per control table
+        first = self._first
+        for i, d in data.items():
+            s = first(i)
+            if s is None:
+                out[str(i)] = bytes(d).hex()
+                continue
+            key = id(s.table) * 2 + s.big_endian
+            dec = decoders.get(key)
+            if dec is None:
+                dec = decoders[key] = s.value_decoder(addr, len(d))
+            out[_ID_TEXT[i] if 0 <= i < 256 else str(i)] = dec(d)
+        return out
 
     def _first(self, servo_id: int | None) -> SimServo | None:
         s = self._by_id.get(servo_id)               # type: ignore[arg-type]

@@ -39,12 +39,17 @@ def _crc_table16() -> list[int]:
     return table
 
 
+def crc_table16() -> list[int]:
+    """The two-bytes-a-lookup CRC table: ``crc = table[crc ^ (b0 << 8 | b1)]`` advances ``crc`` over b0, b1."""
+    return _CRC_TABLE16 or _CRC_TABLE16.extend(_crc_table16()) or _CRC_TABLE16
+
+
 def crc16(data: Iterable[int], crc: int = 0) -> int:
     """CRC-16/BUYPASS (poly 0x8005, init 0, no reflection) used by Dynamixel Protocol 2.0; ``crc``: the CRC of
     the bytes before ``data`` (to continue a running CRC)."""
     table = _CRC_TABLE
     if isinstance(data, (bytes, bytearray, memoryview)) and len(data) >= 8:
-        t16 = _CRC_TABLE16 or _CRC_TABLE16.extend(_crc_table16()) or _CRC_TABLE16
+        t16 = crc_table16()
         n = len(data)
         words = array("H", bytes(data[:n & ~1]))
         if _SWAP:

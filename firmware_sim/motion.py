@@ -89,17 +89,17 @@ def plan_position(t0: float, p0: float, v0: float, goal: float, vmax: float, ama
     d = goal - p0
     if vmax <= 0:
         raise SimConfigError(f"plan_position: vmax must be > 0 ticks/s, got {vmax}")
-    if math.isinf(amax):
-        if math.isinf(vmax) or d == 0:
-            return Profile(t0, goal if math.isinf(vmax) else p0, [], 0.0, "step")
+    if amax == INF:
+        if vmax == INF or d == 0:
+            return Profile(t0, goal if vmax == INF else p0, [], 0.0, "step")
         return Profile(t0, p0, [(abs(d) / vmax, _sign(d) * vmax, 0.0)], 0.0, "rectangle")
     a = amax
     e = d - v0 * abs(v0) / (2 * a)
-    if abs(e) < 1e-9:
+    if -1e-9 < e < 1e-9:
         if v0 == 0:
             return Profile(t0, p0, [], 0.0, "step")
         return Profile(t0, p0, [(abs(v0) / a, v0, -_sign(v0) * a)], 0.0, "triangle")
-    s = _sign(e)
+    s = 1.0 if e > 0 else -1.0
     u0, dist = s * v0, s * d
     vp = math.sqrt(max(0.0, (2 * a * dist + u0 * u0) / 2))
     if vp <= vmax:
@@ -112,8 +112,7 @@ def plan_position(t0: float, p0: float, v0: float, goal: float, vmax: float, ama
         d2 = max(0.0, dist - d1 - d3)
         segs = [(abs(vmax - u0) / a, u0, acc1), (d2 / vmax, vmax, 0.0), (vmax / a, vmax, -a)]
         kind = "trapezoid"
-    segs = [(dur, s * v, s * acc) for dur, v, acc in segs if dur > 0]
-    return Profile(t0, p0, segs, 0.0, kind)
+    return Profile(t0, p0, [(dur, s * v, s * acc) for dur, v, acc in segs if dur > 0], 0.0, kind)
 
 
 def plan_velocity(t0: float, p0: float, v0: float, v_goal: float, amax: float) -> Profile:

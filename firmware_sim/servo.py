@@ -233,6 +233,17 @@ class SimServo:
             raise SimError(f"{self.model} has no register {name!r}; choose from: "
                            f"{', '.join(self.registers)}") from None
 
+    def value_decoder(self, addr: int, size: int) -> Callable[[bytes], int | str]:
+        """bytes -> the decoded value when they are exactly the register at ``addr``, else their hex."""
+        reg = self.table.by_addr.get(addr)
+        if reg is None or reg.size != size:
+            return lambda d: bytes(d).hex()
+        reader = self._codec[reg.name][0]
+        if reader is not None:
+            return lambda d: reader.unpack(d)[0]
+        big = self.big_endian
+        return lambda d: decode(reg, bytes(d), big)
+
     def has(self, name: str) -> bool:
         return name in self.table.by_name
 
@@ -444,9 +455,15 @@ class SimServo:
         self._before_sync(t)
         prof = self._profile
         if prof is not None:
-            p, _, _ = self._state(t)
+            memo = self._memo                          # _state(t), inlined: once per servo and packet
+            if memo[0] == t and memo[1] is prof:
+                p = memo[2][0]
+            else:
+                state = prof.state(t)
+                self._memo = (t, prof, state)
+                p = state[0]
             self._p = p
-            if prof.segments and not prof.running(t):
+            if prof.segments and t >= prof._end and prof.v_end == 0.0:    # the move is over: hold
                 self._profile = motion.Profile(t, p, [], 0.0, prof.kind)
         self._t = t
         dt = t - self._t_thermal
@@ -543,11 +560,14 @@ _CONDITION_LIMITS = frozenset({"shutdown", "min_voltage_limit", "max_voltage_lim
                                "unloading_condition", "alarm_led"})
 #: register -> the cached derived values ("@...") computed from it
 _DERIVED: dict[str, tuple[str, ...]] = {
-    "drive_mode": ("@frame", "@motion"), "homing_offset": ("@frame",), "operating_mode": ("@frame", "@goal"),
-    "moving_threshold": ("@frame",), "profile_velocity": ("@motion",), "profile_acceleration": ("@motion",),
-    "acceleration_limit": ("@motion",), "velocity_limit": ("@motion",),
+    "drive_mode": ("@frame", "@motion", "@plan"), "homing_offset": ("@frame", "@plan"),
+    "operating_mode": ("@frame", "@hot", "@plan"), "moving_threshold": ("@frame", "@plan"),
+    "profile_velocity": ("@motion", "@plan"), "profile_acceleration": ("@motion", "@plan"),
+    "acceleration_limit": ("@motion", "@plan"), "velocity_limit": ("@motion", "@plan"),
+    "status_return_level": ("@hot",),
     "min_voltage_limit": ("@volts",), "max_voltage_limit": ("@volts",), "baud_rate": ("@baud",), "id": (),
-    "bus_watchdog": ("@goal",), "min_position_limit": ("@goal",), "max_position_limit": ("@goal",)}
+    "bus_watchdog": ("@hot",), "min_position_limit": ("@hot",), "max_position_limit": ("@hot",),
+    "hardware_error_status": ("@hot",)}
 
 
 def _codecs(registers, big_endian: bool) -> dict[str, tuple[struct.Struct | None, struct.Struct | None, int, Register]]:

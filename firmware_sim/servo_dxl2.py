@@ -33,6 +33,7 @@ class DxlServo(SimServo):
         self._reg_instr_addr = spec.table.by_name["registered_instruction"].addr
         self._load_scale = 1000.0 if "present_load" in spec.table.by_name else \
             spec["stall_current_ma"] / spec["current_unit_ma"]
+        self.fast_read = bool(spec["fast_read"])         # answers Fast Sync/Bulk Read
         super().__init__(*args, **kwargs)
         self._index_indirect()
 
@@ -73,15 +74,26 @@ class DxlServo(SimServo):
             # path (check_write, _apply, _on_write), without its generality; the new profile starts from the
             # analytic state at t, the rest of the physics catches up at the next sync (an armed Bus Watchdog
             # was already synced on reception)
+            cache = self._cache
             value = _I32.unpack(data)[0]
-            if not -1048575 <= value <= 1048575 or self._get("bus_watchdog") == -1:
+            wd, mode, lo, hi, _, _ = cache.get("@hot") or self._hot()
+            if not -1048575 <= value <= 1048575 or wd == -1:
                 return RANGE
-            if self._get("operating_mode") == 3 and not (
-                    self._get("min_position_limit") <= value <= self._get("max_position_limit")):
+            if mode == 3 and not lo <= value <= hi:
                 return LIMIT
             self.mem[_GOAL_ADDR:_GOAL_ADDR + 4] = data
-            self._cache["goal_position"] = value
-            self._move(t)
+            cache["goal_position"] = value
+            plan = cache.get("@plan")
+            if plan is None:
+                plan = self._plan_limits()
+            if plan and mode in POSITION_MODES:            # _move, for a velocity-based position profile
+                d, offset, vmax, amax = plan
+                prof = self._profile
+                memo = self._memo
+                p, v, _ = memo[2] if memo[0] == t and memo[1] is prof else prof.state(t)
+                self._profile = motion.plan_position(t, p, v, d * (value - offset), vmax, amax)
+            else:
+                self._move(t, mode, value)
             self._stale = True
             return None
         return super().protocol_write(addr, data, t)
@@ -203,15 +215,47 @@ class DxlServo(SimServo):
     def _vel_unit(self) -> float:
         return self.spec["velocity_unit"]
 
-    def _move(self, t: float) -> None:
+    def _hot(self) -> tuple[int, int, int, int, int, int]:
+        """(Bus Watchdog, Operating Mode, Min/Max Position Limit, Hardware Error Status, Status Return Level):
+        the registers the frame loop's packets consult for every servo, cached until one of them is written."""
+        g = self._get
+        hot = (g("bus_watchdog"), g("operating_mode"), g("min_position_limit"), g("max_position_limit"),
+               g("hardware_error_status"), g("status_return_level"))
+        self._cache["@hot"] = hot
+        return hot
+
+    def _plan_limits(self):
+        """(direction, Homing Offset in effect, vmax, amax) of a velocity-based position profile, as ``_move``
+        computes them; False for a time-based one. Cached until a register they come from is written."""
+        limits = self._cache.get("@motion")
+        if limits is None:
+            limits = self._cache["@motion"] = self._position_limits()
+        if limits is _TIME_BASED:
+            plan = False
+        else:
+            d, offset, _, _ = self._frame()
+            vmax, amax = limits
+            plan = (d, offset, vmax if vmax > 0 else self._vmax_motor, amax)
+        self._cache["@plan"] = plan
+        return plan
+
+    def note_rx(self, t: float) -> None:
+        if (self._cache.get("@hot") or self._hot())[0] > 0:     # an armed Bus Watchdog: physics up to now
+            self.sync(t)
+        self._last_rx = t
+
+    def _move(self, t: float, mode: int | None = None, goal_value: int | None = None) -> None:
+        """Plan the motion from the state at ``t`` to the goals (``mode``/``goal_value``: the Operating Mode
+        and Goal Position, if the caller has them at hand)."""
         if self._profile is None:
             return
-        mode = self._get("operating_mode")
+        if mode is None:
+            mode = self._get("operating_mode")
         p, v, _ = self._state(t)
-        vmax_motor = self._max_speed()
+        vmax_motor = self._vmax_motor
         if mode in POSITION_MODES:
             d, offset, _, _ = self._frame()
-            goal = d * (self._get("goal_position") - offset)
+            goal = d * ((self._get("goal_position") if goal_value is None else goal_value) - offset)
             limits = self._cache.get("@motion")
             if limits is None:
                 limits = self._position_limits()
@@ -260,10 +304,10 @@ class DxlServo(SimServo):
         self._profile = motion.plan_velocity(t, p, v, 0.0, amax)
 
     def _watchdog_armed(self) -> bool:
-        return self._get("bus_watchdog") > 0
+        return (self._cache.get("@hot") or self._hot())[0] > 0
 
     def _before_sync(self, t: float) -> None:
-        wd = self._get("bus_watchdog")
+        wd = (self._cache.get("@hot") or self._hot())[0]
         if wd > 0 and self._profile is not None:
             deadline = self._last_rx + wd * 0.020
             if deadline <= t:
@@ -294,7 +338,7 @@ class DxlServo(SimServo):
         return self._get("hardware_error_status")
 
     def status_error(self) -> int:
-        return 0x80 if self._get("hardware_error_status") else 0
+        return 0x80 if (self._cache.get("@hot") or self._hot())[4] else 0
 
     # ---------------------------------------------------------------- present values
     def _refresh(self, t: float) -> None:
@@ -324,9 +368,15 @@ class DxlServo(SimServo):
 
     def _present_position(self, t: float) -> int:
         """Present Position [ticks] at ``t`` as ``_refresh`` writes it."""
-        d, offset, _, _ = self._frame()
+        d, offset, _, _ = self._cache.get("@frame") or self._frame()
         deflect = self._ext_deflect if t < self._ext_until else 0.0
-        return int(round(d * self._state(t)[0] + offset + deflect))
+        prof = self._profile
+        if prof is None:
+            p = self._p
+        else:
+            memo = self._memo
+            p = memo[2][0] if memo[0] == t and memo[1] is prof else self._state(t)[0]
+        return int(round(d * p + offset + deflect))
 
     def _frame(self) -> tuple[int, int, float, int]:
         """(direction, Homing Offset in effect, velocity unit, Moving Threshold), cached until a write."""

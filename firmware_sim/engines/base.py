@@ -229,4 +229,4 @@ class Engine:
         rec["address"], rec["length"] = addr, length
         rec["register"] = self.bus.register_name(rec["ids"][0] if rec["ids"] else None, addr)
         if data is not None:
-            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}
+            rec["values"] = self.bus.decode_values(addr, data)

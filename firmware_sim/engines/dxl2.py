@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
-from firmware_sim.codec import BROADCAST, crc16, p2_fast_status, p2_status, unstuff
+from firmware_sim.codec import BROADCAST, crc16, crc_table16, p2_fast_status, p2_status, unstuff
 from firmware_sim.engines.base import Emission, Engine, P2Framer, Txn, p2_crc_ok, record
 from firmware_sim.servo import ACCESS, LENGTH, LIMIT, RANGE
 
@@ -71,7 +71,7 @@ class Dxl2Engine(Engine):
     def _should_reply(self, s: "DxlServo", inst: int) -> bool:
         if inst == 0x01:
             return True
-        srl = s._get("status_return_level")
+        srl = (s._cache.get("@hot") or s._hot())[5]
         return srl >= 1 if inst in READ_LIKE else srl >= 2
 
     def _unicast(self, targets: Sequence["DxlServo"], inst: int,
@@ -256,22 +256,30 @@ class Dxl2Engine(Engine):
         out += bytes((announced & 0xFF, announced >> 8, 0x55))
         crc = crc16(out)
         first = None
-        should_reply, read_one = self._should_reply, self._read_one
+        read_one, t16 = self._read_one, crc_table16()
         for sid, addr, length in items:
             group = by_id.get(sid)
             if group is None:
                 break                                     # the chain stops at a missing device
             s = group[0]
-            if not s.spec.facts["fast_read"] or not should_reply(s, inst):
+            if not s.fast_read or (s._cache.get("@hot") or s._hot())[5] < 1:    # Status Return Level 0
                 break
             s.sync(t)
             err, data = read_one(s, addr, length)
-            seg = bytes((err | s.status_error(), sid)) + (bytes(length) if err else data)
-            crc = crc16(seg, crc)
-            tail = bytes((crc & 0xFF, crc >> 8))
-            out += seg
-            out += tail
-            crc = crc16(tail, crc)
+            e = err | (0x80 if (s._cache.get("@hot") or s._hot())[4] else 0)    # status_error()
+            if err:
+                data = bytes(length)
+            if length == 4:                               # the frame loop's read: three CRC lookups
+                w = int.from_bytes(data, "big")
+                crc = t16[t16[t16[crc ^ (e << 8 | sid)] ^ (w >> 16)] ^ (w & 0xFFFF)]
+            else:
+                crc = crc16(bytes((e, sid)) + data, crc)
+            out.append(e)
+            out.append(sid)
+            out += data
+            out.append(crc & 0xFF)
+            out.append(crc >> 8)
+            crc = t16[crc ^ ((crc & 0xFF) << 8 | crc >> 8)]      # the CRC bytes enter the next CRC
             if first is None:
                 first = s
         if first is not None:
