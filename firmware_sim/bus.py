@@ -472,8 +472,8 @@ class SimBus:
             fn()
         if not emissions:
             return
-        segments = merge_collisions(emissions, tb)
-        extra_at = {start: x for (start, _), x in zip(emissions, extras)}
+        segments = merge_collisions(emissions, tb) if len(emissions) > 1 else emissions
+        extra_at = dict(zip([start for start, _ in emissions], extras)) if self.timing == "instant" else {}
         last_start, last_data = segments[-1]
         batch_time = last_start + len(last_data) * tb
         if self.timing == "realistic" and self.latency_timer > 0:
@@ -482,7 +482,8 @@ class SimBus:
             ep.rx.trim()                                 # an unread endpoint's buffer overflows
             if ep.batch:
                 t_vis = txn.t + max(extras) if self.timing == "instant" else batch_time
-                ep.rx.push(t_vis, 0.0, b"".join(bytes(d) for _, d in segments))
+                ep.rx.push(t_vis, 0.0, bytes(segments[0][1]) if len(segments) == 1
+                           else b"".join([bytes(d) for _, d in segments]))
                 continue
             for start, chunk in segments:
                 data = bytes(chunk)

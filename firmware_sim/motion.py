@@ -33,7 +33,10 @@ class Profile:
         self.segments = segments = [] if segments is None else segments
         self.v_end = v_end
         self.kind = kind
-        self._end = t0 + sum([seg[0] for seg in segments]) if segments else t0 + 0
+        total = 0                                 # (no comprehension: this runs for every goal write)
+        for seg in segments:
+            total += seg[0]
+        self._end = t0 + total
 
     def __repr__(self) -> str:
         return (f"Profile(t0={self.t0!r}, p0={self.p0!r}, segments={self.segments!r}, v_end={self.v_end!r}, "
@@ -102,17 +105,25 @@ def plan_position(t0: float, p0: float, v0: float, goal: float, vmax: float, ama
     s = 1.0 if e > 0 else -1.0
     u0, dist = s * v0, s * d
     vp = math.sqrt(max(0.0, (2 * a * dist + u0 * u0) / 2))
+    segs = []                                     # segments of positive duration, in the move's direction
     if vp <= vmax:
-        segs = [((vp - u0) / a, u0, a), (vp / a, vp, -a)]
+        dur = (vp - u0) / a
+        if dur > 0:
+            segs.append((dur, s * u0, s * a))
+        dur = vp / a
+        if dur > 0:
+            segs.append((dur, s * vp, s * -a))
         kind = "triangle"
     else:
         acc1 = a if u0 <= vmax else -a
         d1 = (vmax * vmax - u0 * u0) / (2 * acc1)
         d3 = vmax * vmax / (2 * a)
         d2 = max(0.0, dist - d1 - d3)
-        segs = [(abs(vmax - u0) / a, u0, acc1), (d2 / vmax, vmax, 0.0), (vmax / a, vmax, -a)]
+        for dur, v, acc in ((abs(vmax - u0) / a, u0, acc1), (d2 / vmax, vmax, 0.0), (vmax / a, vmax, -a)):
+            if dur > 0:
+                segs.append((dur, s * v, s * acc))
         kind = "trapezoid"
-    return Profile(t0, p0, [(dur, s * v, s * acc) for dur, v, acc in segs if dur > 0], 0.0, kind)
+    return Profile(t0, p0, segs, 0.0, kind)
 
 
 def plan_velocity(t0: float, p0: float, v0: float, v_goal: float, amax: float) -> Profile:

@@ -83,15 +83,20 @@ class Framer:
         if n <= 0:
             return
         del self.buf[:n]
+        if not self.buf:
+            self.chunks = []
+            return
         chunks = []
+        start = 0                                   # keep only the last chunk that starts at 0 and those after
         for off, t0, tb in self.chunks:
             if off >= n:
                 chunks.append((off - n, t0, tb))
+                if off == n:
+                    start = len(chunks) - 1
             else:                                   # the chunk's head is dropped: its first kept byte is n
                 chunks.append((0, t0 + (n - off) * tb, tb))
-        # keep only the last chunk that starts at 0 and everything after it
-        start = max((k for k, c in enumerate(chunks) if c[0] == 0), default=0)
-        self.chunks = chunks[start:] if self.buf else []
+                start = len(chunks) - 1
+        self.chunks = chunks[start:]
 
     def _take(self, n: int) -> tuple[bytes, float]:
         pkt = bytes(self.buf[:n])

@@ -251,7 +251,9 @@ class Dxl2Engine(Engine):
         same times as one emission per link)."""
         by_id = self._roster.by_id
         t = txn.t
-        announced = 1 + sum(n + 4 for _, _, n in items)
+        announced = 1
+        for item in items:
+            announced += item[2] + 4
         out = bytearray(b"\xff\xff\xfd\x00\xfe")
         out += bytes((announced & 0xFF, announced >> 8, 0x55))
         crc = crc16(out)
@@ -292,7 +294,10 @@ class Dxl2Engine(Engine):
         ids = list(params[4:])
         txn.record.update(ids=ids)
         self._describe(txn, addr, length)
-        self._group_read(txn, targets, [(i, addr, length) for i in ids], 0x8A if fast else 0x82, fast)
+        items = []
+        for i in ids:
+            items.append((i, addr, length))
+        self._group_read(txn, targets, items, 0x8A if fast else 0x82, fast)
 
     def _fast_sync_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
         self._sync_read(txn, dev_id, targets, params, t, fast=True)
