@@ -171,6 +171,7 @@ class SimBus:
             self.servos.append(servo)
         self._by_id: dict[int, SimServo] = {}
         self._rosters: dict[int | None, Roster] = {}
+        self._one_table = len({(id(s.table), s.big_endian) for s in self.servos}) == 1
         self._engine = _ENGINE[self.family](self, byte_timeout)
         self._endpoints: list[Endpoint] = []
         self._faults: list[dict[str, Any]] = []
@@ -333,6 +334,15 @@ class SimBus:
     def decode_values(self, addr: int, data: dict[int, bytes]) -> dict[str, int | str]:
         """``decode_value`` of each ``{id: bytes}`` item, keyed by the ID as text (log helper)."""
         out: dict[str, int | str] = {}
+        ids = _ID_TEXT
+        if self._one_table and data:                 # one decoder for all (a Sync Write: one length)
+            size = len(next(iter(data.values())))
+            reader = self.servos[0].value_reader(addr, size)
+            if reader is not None:
+                unpack = reader.unpack
+                for i, d in data.items():
+                    out[ids[i] if 0 <= i < 256 else str(i)] = unpack(d)[0] if len(d) == size else bytes(d).hex()
+                return out
         decoders: dict[int, Callable[[bytes], int | str]] = {}      # per control table
         first = self._first
         for i, d in data.items():

@@ -41,7 +41,9 @@ def _crc_table16() -> list[int]:
 
 def crc_table16() -> list[int]:
     """The two-bytes-a-lookup CRC table: ``crc = table[crc ^ (b0 << 8 | b1)]`` advances ``crc`` over b0, b1."""
-    return _CRC_TABLE16 or _CRC_TABLE16.extend(_crc_table16()) or _CRC_TABLE16
+    if not _CRC_TABLE16:
+        _CRC_TABLE16.extend(_crc_table16())
+    return _CRC_TABLE16
 
 
 def crc16(data: Iterable[int], crc: int = 0) -> int:

@@ -33,7 +33,7 @@ class Profile:
         self.segments = segments = [] if segments is None else segments
         self.v_end = v_end
         self.kind = kind
-        total = 0                                 # (no comprehension: this runs for every goal write)
+        total: float = 0                          # (no comprehension: this runs for every goal write)
         for seg in segments:
             total += seg[0]
         self._end = t0 + total

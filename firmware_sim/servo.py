@@ -233,6 +233,12 @@ class SimServo:
             raise SimError(f"{self.model} has no register {name!r}; choose from: "
                            f"{', '.join(self.registers)}") from None
 
+    def value_reader(self, addr: int, size: int) -> struct.Struct | None:
+        """The precompiled struct that decodes exactly the register at ``addr`` of ``size`` bytes (None: no such
+        register, or a sign-magnitude one)."""
+        reg = self.table.by_addr.get(addr)
+        return self._codec[reg.name][0] if reg is not None and reg.size == size else None
+
     def value_decoder(self, addr: int, size: int) -> Callable[[bytes], int | str]:
         """bytes -> the decoded value when they are exactly the register at ``addr``, else their hex."""
         reg = self.table.by_addr.get(addr)
@@ -453,6 +459,10 @@ class SimServo:
         if t <= self._t:
             return
         self._before_sync(t)
+        self._advance(t)
+
+    def _advance(self, t: float) -> None:
+        """``sync`` after its ``_before_sync`` hook (``t`` is later than the last sync)."""
         prof = self._profile
         if prof is not None:
             memo = self._memo                          # _state(t), inlined: once per servo and packet

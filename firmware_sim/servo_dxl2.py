@@ -56,7 +56,15 @@ class DxlServo(SimServo):
         if self._stale and (addr < self._live_hi and addr + length > self._live_lo
                             or addr + length > self._indirect_lo):
             if addr == 132 and length == 4:              # Present Position alone: the frame loop's read
-                return _I32.pack(self._present_position(self._t))
+                t = self._t                              # (_present_position(t), inlined)
+                d, offset, _, _ = self._cache.get("@frame") or self._frame()
+                prof = self._profile
+                if prof is None:
+                    p = self._p
+                else:
+                    memo = self._memo
+                    p = memo[2][0] if memo[0] == t and memo[1] is prof else self._state(t)[0]
+                return _I32.pack(int(round(d * p + offset + (self._ext_deflect if t < self._ext_until else 0.0))))
             self._fresh()
         out = bytearray(self.mem[addr:addr + length])
         if self._indirect:
@@ -305,6 +313,12 @@ class DxlServo(SimServo):
 
     def _watchdog_armed(self) -> bool:
         return (self._cache.get("@hot") or self._hot())[0] > 0
+
+    def sync(self, t: float) -> None:
+        if t > self._t:
+            if (self._cache.get("@hot") or self._hot())[0] > 0:     # the Bus Watchdog's hook only when armed
+                self._before_sync(t)
+            self._advance(t)
 
     def _before_sync(self, t: float) -> None:
         wd = (self._cache.get("@hot") or self._hot())[0]

@@ -10,6 +10,7 @@ import errno
 import os
 import select
 import termios
+import threading
 import traceback
 import tty
 
@@ -35,12 +36,15 @@ class PtyServer(BusServer):
         termios.tcsetattr(self._slave, termios.TCSANOW, attrs)
         os.set_blocking(self._master, False)
         self.path = os.ttyname(self._slave)
+        self._serving = -1               # the serving thread's ident, once it runs
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
         self._serve(f"firmware_sim-pty-{self.path}")
 
     def _notify(self) -> None:
+        if threading.get_ident() == self._serving:
+            return                       # replies to our own write: the loop looks at the queue next anyway
         try:
             os.write(self._wake_w, b"x")
         except OSError:
@@ -56,6 +60,7 @@ class PtyServer(BusServer):
         return _BAUDS.get(speed)
 
     def _run(self) -> None:
+        self._serving = threading.get_ident()
         bus, ep = self.bus, self._ep
         pending = b""
         while not self._closed and not bus.closed:

@@ -2,6 +2,7 @@
 Status Return Level, broadcast rules, Fast Sync/Bulk Read chains."""
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
@@ -23,6 +24,8 @@ _CLEAR_KEY = bytes([0x01, 0x44, 0x58, 0x4C, 0x22])
 _BACKUP_KEY = bytes([0x43, 0x54, 0x52, 0x4C])
 READ_LIKE = (0x02, 0x82, 0x8A, 0x92, 0x9A)
 PROTOCOL = "dynamixel2"
+_LINK4 = struct.Struct("<BB4sH")          # a Fast Sync Read link of 4 data bytes: ERR ID DATA CRC
+_CRC = struct.Struct("<H")
 
 
 class Dxl2Engine(Engine):
@@ -53,8 +56,10 @@ class Dxl2Engine(Engine):
         txn = Txn(t, record(t, PROTOCOL, name, [dev_id]))
         targets: Sequence["DxlServo"] = listeners if dev_id == BROADCAST else \
             roster.by_id.get(dev_id, [])  # type: ignore[assignment]
-        for s in targets:
-            s.note_rx(t)                # physics advances lazily: each handler syncs the servos it touches
+        for s in targets:               # note_rx(t), inlined: physics advances lazily, each handler syncs the
+            if (s._cache.get("@hot") or s._hot())[0] > 0:    # servos it touches; an armed Bus Watchdog now
+                s.sync(t)
+            s._last_rx = t
         handler = self._handlers.get(inst) if inst in NAMES else None
         if handler is None:
             if dev_id != BROADCAST:
@@ -274,13 +279,12 @@ class Dxl2Engine(Engine):
             if length == 4:                               # the frame loop's read: three CRC lookups
                 w = int.from_bytes(data, "big")
                 crc = t16[t16[t16[crc ^ (e << 8 | sid)] ^ (w >> 16)] ^ (w & 0xFFFF)]
+                out += _LINK4.pack(e, sid, data, crc)
             else:
                 crc = crc16(bytes((e, sid)) + data, crc)
-            out.append(e)
-            out.append(sid)
-            out += data
-            out.append(crc & 0xFF)
-            out.append(crc >> 8)
+                out += bytes((e, sid))
+                out += data
+                out += _CRC.pack(crc)
             crc = t16[crc ^ ((crc & 0xFF) << 8 | crc >> 8)]      # the CRC bytes enter the next CRC
             if first is None:
                 first = s
@@ -331,10 +335,18 @@ class Dxl2Engine(Engine):
             chunks[body[k]] = body[k + 1:k + 1 + length]
         txn.record.update(ids=list(chunks))
         self._describe(txn, addr, length, chunks)
+        roster = self._roster
+        if roster.unique and targets is roster.listeners:   # each ID one servo: straight to it
+            by_id = roster.by_id
+            for sid, data in chunks.items():
+                group = by_id.get(sid)
+                if group is not None:
+                    group[0].protocol_write(addr, data, t)
+            return
         for s in targets:
-            data = chunks.get(s.id)
-            if data is not None:
-                s.protocol_write(addr, data, t)
+            item = chunks.get(s.id)
+            if item is not None:
+                s.protocol_write(addr, item, t)
 
     def _bulk_write(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
         if dev_id != BROADCAST:
