@@ -198,8 +198,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         tcp = parse_hostport(args.tcp) if args.tcp else None
         for text in args.fault:
             parse_fault(text)                      # validate before opening anything
+        # nobody can read this process's in-memory log: keep a bounded tail (``--log`` keeps everything)
         bus = SimBus(servos, baud=args.baud, timing=args.timing, latency_timer=args.latency_timer,
-                     log=args.log, factory=args.factory, plugged=not args.unplugged)
+                     log=args.log, factory=args.factory, plugged=not args.unplugged, keep_records=1000)
     except (SimConfigError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
