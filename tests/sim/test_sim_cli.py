@@ -88,19 +88,22 @@ def test_serve_function_for_puppet_sim():
     bus = firmware_sim.SimBus(parse_servo_spec("XL330-M288:1-2"))
     out, stop = io.StringIO(), threading.Event()
     rc = []
-    thread = threading.Thread(target=lambda: rc.append(serve(bus, out=out, stop=stop)))
+    # a daemon thread, stopped in any case: a failed step must not leave pytest waiting for it at exit
+    thread = threading.Thread(target=lambda: rc.append(serve(bus, out=out, stop=stop)), daemon=True)
     thread.start()
-    for _ in range(100):
-        if out.getvalue():
-            break
-        threading.Event().wait(0.02)
-    path = out.getvalue().split(": ", 1)[1].strip()
-    ph = dx.PortHandler(path)
-    assert ph.openPort()
-    assert dx.PacketHandler(2.0).ping(ph, 2)[0] == 1200
-    ph.closePort()
-    stop.set()
-    thread.join(5)
+    try:
+        for _ in range(500):                     # patient: the machine may be loaded
+            if out.getvalue():
+                break
+            threading.Event().wait(0.02)
+        path = out.getvalue().split(": ", 1)[1].strip()
+        ph = dx.PortHandler(path)
+        assert ph.openPort()
+        assert dx.PacketHandler(2.0).ping(ph, 2)[0] == 1200
+        ph.closePort()
+    finally:
+        stop.set()
+        thread.join(5)
     assert rc == [0] and bus.closed
 
 
