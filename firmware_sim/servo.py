@@ -458,11 +458,8 @@ class SimServo:
         """Advance physics to bus time ``t`` [s] and refresh the present-value registers."""
         if t <= self._t:
             return
-        self._before_sync(t)
-        self._advance(t)
-
-    def _advance(self, t: float) -> None:
-        """``sync`` after its ``_before_sync`` hook (``t`` is later than the last sync)."""
+        if (self._cache.get("@hot") or self._hot())[0] > 0:    # an armed Bus Watchdog: its hook first
+            self._before_sync(t)
         prof = self._profile
         if prof is not None:
             memo = self._memo                          # _state(t), inlined: once per servo and packet
@@ -490,6 +487,12 @@ class SimServo:
 
     def _before_sync(self, t: float) -> None:
         pass
+
+    def _hot(self) -> tuple[int, ...]:
+        """Registers every frame-loop packet consults, cached in ``_cache["@hot"]``; the first is the Bus
+        Watchdog (0: none on this family)."""
+        hot = self._cache["@hot"] = (0,)
+        return hot
 
     def _load(self, t: float) -> float:
         """Load as a fraction of stall torque (signed)."""

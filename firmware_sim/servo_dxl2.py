@@ -314,12 +314,6 @@ class DxlServo(SimServo):
     def _watchdog_armed(self) -> bool:
         return (self._cache.get("@hot") or self._hot())[0] > 0
 
-    def sync(self, t: float) -> None:
-        if t > self._t:
-            if (self._cache.get("@hot") or self._hot())[0] > 0:     # the Bus Watchdog's hook only when armed
-                self._before_sync(t)
-            self._advance(t)
-
     def _before_sync(self, t: float) -> None:
         wd = (self._cache.get("@hot") or self._hot())[0]
         if wd > 0 and self._profile is not None:
