@@ -26,7 +26,7 @@ OK, LENGTH, ACCESS, RANGE, LIMIT = None, "length", "access", "range", "limit"
 
 AMBIENT_C = 25.0
 THERMAL_TAU_S = 30.0
-THERMAL_STEP_S = 0.02
+THERMAL_STEP_S = 0.05                   # temperature steps: its time constant is 30 s
 PUSH_HOLD_S = 0.5
 
 #: bumped whenever a servo's presence on a bus may change (plugged, silent, boot time, ID or baud register):
@@ -476,7 +476,7 @@ class SimServo:
         dt = t - self._t_thermal
         if dt >= THERMAL_STEP_S or self._check_due:
             self._check_due = False
-            # temperature (tau 30 s) and the conditions it drives: integrated in steps of >= 20 ms; forced
+            # temperature (tau 30 s) and the conditions it drives: integrated in steps of >= THERMAL_STEP_S; forced
             # conditions (faults, a hand's overload) are checked at once where they are set
             load = self._load(t)
             target = AMBIENT_C + 3.0 + 20.0 * load * load
