@@ -13,9 +13,10 @@ Goal Position and a Sync Read of Present Position per frame. For each row (servo
 temporary directory) in the same run, interleaved, for a before/after ratio; ``--repeats`` gives min-max.
 
     python benchmarks/sim.py [--seconds 5] [--servos 1,8,32] [--bauds 1000000,4000000] [--model XL430-W250]
-                             [--repeats 3] [--baseline REV] [--engine | --idle-port]
+                             [--repeats 3] [--baseline REV] [--engine [--gap MS] | --idle-port]
 
-``--engine``: the simulator alone (in-process, virtual clock, no pty, no client spinning beside it);
+``--engine``: the simulator alone (in-process, virtual clock, no pty, no client spinning beside it; ``--gap MS``
+idles between frames, as a server does while the wire time passes);
 ``--idle-port``: Fast Sync Reads/s in-process with and without a second ``sim://`` port nobody reads.
 """
 from __future__ import annotations
@@ -132,7 +133,7 @@ _ENGINE_CLIENT = r"""
 import math, sys, time
 import firmware_sim
 from firmware_sim import codec
-n, frames, model = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+n, frames, model, gap = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4])
 class Clock:
     t = 0.0
     def __call__(self):
@@ -153,14 +154,17 @@ for k in range(frames):
     clock.t = bus.next_delivery(ep) + 1e-6
     assert len(bus.read(ep, 1 << 16)) == 8 + 8 * n
     clock.t += 0.010                                    # 100 frames/s of bus time
+    if gap:
+        time.sleep(gap)                                 # idle between frames, as a server waiting on its port
 print(1e3 * (time.process_time() - t0) / frames)
 """
 
 
-def engine(n: int, frames: int, model: str, cwd: str) -> float:
+def engine(n: int, frames: int, model: str, cwd: str, gap: float = 0.0) -> float:
     """CPU [ms] per frame of the simulator alone, in-process on a virtual clock: the Sync Write of ``n`` goals
-    and the Fast Sync Read of ``n`` positions, framing, execution and reply scheduling (no transport)."""
-    out = subprocess.run([sys.executable, "-c", _ENGINE_CLIENT, str(n), str(frames), model], cwd=cwd,
+    and the Fast Sync Read of ``n`` positions, framing, execution and reply scheduling (no transport); ``gap``:
+    seconds of sleep between frames (a serving process idles while the wire time passes: caches go cold)."""
+    out = subprocess.run([sys.executable, "-c", _ENGINE_CLIENT, str(n), str(frames), model, str(gap)], cwd=cwd,
                          capture_output=True, text=True, check=True).stdout
     return float(out.strip())
 
@@ -191,6 +195,8 @@ def main() -> int:
     ap.add_argument("--baseline", metavar="REV", help="also run the firmware_sim of this git revision")
     ap.add_argument("--engine", action="store_true",
                     help="instead: CPU per frame of the simulator alone, in-process on a virtual clock")
+    ap.add_argument("--gap", type=float, default=0.0, metavar="MS",
+                    help="with --engine: sleep this many ms between frames (as a server idling on its port)")
     ap.add_argument("--idle-port", action="store_true",
                     help="instead: Fast Sync Reads/s in-process with and without an open, never-read sim:// port")
     args = ap.parse_args()
@@ -201,10 +207,11 @@ def main() -> int:
     if args.engine:
         load0 = os.getloadavg()[0]
         frames = max(50, int(args.seconds * 100))
-        res = {(name, n): [engine(n, frames, args.model, cwd) for _ in range(args.repeats)]
+        res = {(name, n): [engine(n, frames, args.model, cwd, args.gap / 1e3) for _ in range(args.repeats)]
                for n in (int(x) for x in args.servos.split(",")) for name, cwd in variants.items()}
         print(f"simulator alone, in-process, virtual clock, {args.model}, torque on, {frames} frames x "
-              f"{args.repeats} (min-max); load average {min(load0, os.getloadavg()[0]):.2f}-"
+              f"{args.repeats} (min-max), {args.gap:g} ms idle between frames; load average "
+              f"{min(load0, os.getloadavg()[0]):.2f}-"
               f"{max(load0, os.getloadavg()[0]):.2f} on {os.cpu_count()} CPUs")
         for (name, n), ms in res.items():
             print(f"{name:<22} {n:>3} servos {_span(ms, '.3f'):>13} ms CPU per frame")
