@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import random
 import threading
 import time
@@ -16,7 +17,7 @@ from firmware_sim.engines.dxl2 import Dxl2Engine
 from firmware_sim.engines.feetech import FeetechEngine
 from firmware_sim.errors import SimClosedError, SimConfigError, SimError
 from firmware_sim.memory import decode
-from firmware_sim.servo import SimServo
+from firmware_sim.servo import ROSTER_EPOCH, SimServo
 from firmware_sim.servo_ax import AxServo
 from firmware_sim.servo_dxl2 import DxlServo
 from firmware_sim.servo_feetech import FeetechServo
@@ -29,6 +30,8 @@ _SERVO_CLASS = {"dynamixel2": DxlServo, "dynamixel1": AxServo, "feetech": Feetec
 _ENGINE = {"dynamixel2": Dxl2Engine, "dynamixel1": Dxl1Engine, "feetech": FeetechEngine}
 _NOISE_DIRECTIONS = ("to_host", "to_servos")
 _MAX_ID = {"dynamixel2": 252, "dynamixel1": 253, "feetech": 253}
+
+_ID_TEXT = tuple(str(i) for i in range(256))
 
 _REGISTRY: "weakref.WeakValueDictionary[str, SimBus]" = weakref.WeakValueDictionary()
 _COUNTER = itertools.count(1)
@@ -46,6 +49,20 @@ def lookup(url: str) -> "SimBus":
 
 def _baud_matches(a: float, b: float) -> bool:
     return abs(a - b) <= 0.03 * b
+
+
+class Roster:
+    """Who hears the host at one baud, cached while no servo's presence changes (``ROSTER_EPOCH``) and bus
+    time stays in ``[t_lo, t_hi)`` (``t_hi``: the next end of a boot time)."""
+
+    __slots__ = ("epoch", "t_lo", "t_hi", "listeners", "by_id", "unique")
+
+    def __init__(self, epoch: int, t_lo: float, t_hi: float, listeners: list[SimServo]) -> None:
+        self.epoch, self.t_lo, self.t_hi, self.listeners = epoch, t_lo, t_hi, listeners
+        self.by_id: dict[int, list[SimServo]] = {}       # ID -> its listeners, in bus order
+        for s in listeners:
+            self.by_id.setdefault(s.id, []).append(s)
+        self.unique = all(len(group) == 1 for group in self.by_id.values())   # no two listeners share an ID
 
 
 class Endpoint:
@@ -153,6 +170,8 @@ class SimBus:
             servo.plugged = bool(plugged)
             self.servos.append(servo)
         self._by_id: dict[int, SimServo] = {}
+        self._rosters: dict[int | None, Roster] = {}
+        self._one_table = len({(id(s.table), s.big_endian) for s in self.servos}) == 1
         self._engine = _ENGINE[self.family](self, byte_timeout)
         self._endpoints: list[Endpoint] = []
         self._faults: list[dict[str, Any]] = []
@@ -213,6 +232,17 @@ class SimBus:
         tol = 0.03 * host_baud
         return [s for s in self.servos if s.plugged and not s.silent and t >= s.boot_until
                 and abs(s.host_baud() - host_baud) <= tol]
+
+    def roster(self, host_baud: int | None, t: float) -> Roster:
+        """The servos that hear the host at ``host_baud`` at bus time ``t`` [s] (``listeners``), with their
+        ID map; rebuilt only when a servo's presence changed since, or at the end of a boot time."""
+        r = self._rosters.get(host_baud)
+        epoch = ROSTER_EPOCH[0]
+        if r is not None and r.epoch == epoch and r.t_lo <= t < r.t_hi:
+            return r
+        t_hi = min((s.boot_until for s in self.servos if s.boot_until > t), default=math.inf)
+        r = self._rosters[host_baud] = Roster(epoch, t, t_hi, self.listeners(host_baud, t))
+        return r
 
     # ------------------------------------------------------------------ hands and cables
     @property
@@ -300,6 +330,32 @@ class SimBus:
             if reg is not None and reg.size == len(data):
                 return decode(reg, bytes(data), s.big_endian)
         return bytes(data).hex()
+
+    def decode_values(self, addr: int, data: dict[int, bytes]) -> dict[str, int | str]:
+        """``decode_value`` of each ``{id: bytes}`` item, keyed by the ID as text (log helper)."""
+        out: dict[str, int | str] = {}
+        ids = _ID_TEXT
+        if self._one_table and data:                 # one decoder for all (a Sync Write: one length)
+            size = len(next(iter(data.values())))
+            reader = self.servos[0].value_reader(addr, size)
+            if reader is not None:
+                unpack = reader.unpack
+                for i, d in data.items():
+                    out[ids[i] if 0 <= i < 256 else str(i)] = unpack(d)[0] if len(d) == size else bytes(d).hex()
+                return out
+        decoders: dict[int, Callable[[bytes], int | str]] = {}      # per control table
+        first = self._first
+        for i, d in data.items():
+            s = first(i)
+            if s is None:
+                out[str(i)] = bytes(d).hex()
+                continue
+            key = id(s.table) * 2 + s.big_endian
+            dec = decoders.get(key)
+            if dec is None:
+                dec = decoders[key] = s.value_decoder(addr, len(d))
+            out[_ID_TEXT[i] if 0 <= i < 256 else str(i)] = dec(d)
+        return out
 
     def _first(self, servo_id: int | None) -> SimServo | None:
         s = self._by_id.get(servo_id)               # type: ignore[arg-type]
@@ -426,8 +482,8 @@ class SimBus:
             fn()
         if not emissions:
             return
-        segments = merge_collisions(emissions, tb)
-        extra_at = {start: x for (start, _), x in zip(emissions, extras)}
+        segments = merge_collisions(emissions, tb) if len(emissions) > 1 else emissions
+        extra_at = dict(zip([start for start, _ in emissions], extras)) if self.timing == "instant" else {}
         last_start, last_data = segments[-1]
         batch_time = last_start + len(last_data) * tb
         if self.timing == "realistic" and self.latency_timer > 0:
@@ -436,7 +492,8 @@ class SimBus:
             ep.rx.trim()                                 # an unread endpoint's buffer overflows
             if ep.batch:
                 t_vis = txn.t + max(extras) if self.timing == "instant" else batch_time
-                ep.rx.push(t_vis, 0.0, b"".join(bytes(d) for _, d in segments))
+                ep.rx.push(t_vis, 0.0, bytes(segments[0][1]) if len(segments) == 1
+                           else b"".join([bytes(d) for _, d in segments]))
                 continue
             for start, chunk in segments:
                 data = bytes(chunk)
@@ -495,6 +552,10 @@ class SimBus:
                     if "volts" not in params:
                         raise SimConfigError("inject('voltage') needs volts=...")
                     s.force_voltage(float(params["volts"]), t)
+
+    def faults_pending(self) -> bool:
+        """True while a one-shot reply fault (drop, corrupt, delay, noise) waits for its reply."""
+        return bool(self._faults)
 
     def _take(self, kind: str, sid: int) -> dict[str, Any] | None:
         if not self._faults:

@@ -8,14 +8,12 @@ does when Profile Acceleration is 0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 from firmware_sim.errors import SimConfigError
 
 INF = math.inf
 
 
-@dataclass
 class Profile:
     """Piecewise constant-acceleration trajectory.
 
@@ -26,14 +24,31 @@ class Profile:
         kind: profile type for Moving Status: "trapezoid", "triangle", "rectangle", "step", "velocity".
     """
 
-    t0: float
-    p0: float
-    segments: list[tuple[float, float, float]] = field(default_factory=list)
-    v_end: float = 0.0
-    kind: str = "step"
+    __slots__ = ("t0", "p0", "segments", "v_end", "kind", "_end")
 
-    def __post_init__(self) -> None:
-        self._end = self.t0 + sum(d for d, _, _ in self.segments)
+    def __init__(self, t0: float, p0: float, segments: list[tuple[float, float, float]] | None = None,
+                 v_end: float = 0.0, kind: str = "step") -> None:
+        self.t0 = t0
+        self.p0 = p0
+        self.segments = segments = [] if segments is None else segments
+        self.v_end = v_end
+        self.kind = kind
+        total: float = 0                          # (no comprehension: this runs for every goal write)
+        for seg in segments:
+            total += seg[0]
+        self._end = t0 + total
+
+    def __repr__(self) -> str:
+        return (f"Profile(t0={self.t0!r}, p0={self.p0!r}, segments={self.segments!r}, v_end={self.v_end!r}, "
+                f"kind={self.kind!r})")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Profile):
+            return NotImplemented
+        return (self.t0, self.p0, self.segments, self.v_end, self.kind) == \
+            (other.t0, other.p0, other.segments, other.v_end, other.kind)
+
+    __hash__ = None  # type: ignore[assignment]
 
     @property
     def duration(self) -> float:
@@ -46,7 +61,9 @@ class Profile:
 
     def state(self, t: float) -> tuple[float, float, float]:
         """Position [ticks], velocity [ticks/s] and acceleration [ticks/s^2] at time ``t`` [s]."""
-        tau = max(0.0, t - self.t0)
+        tau = t - self.t0
+        if tau < 0.0:
+            tau = 0.0
         p = self.p0
         for dur, v0, acc in self.segments:
             if tau <= dur:
@@ -75,30 +92,37 @@ def plan_position(t0: float, p0: float, v0: float, goal: float, vmax: float, ama
     d = goal - p0
     if vmax <= 0:
         raise SimConfigError(f"plan_position: vmax must be > 0 ticks/s, got {vmax}")
-    if math.isinf(amax):
-        if math.isinf(vmax) or d == 0:
-            return Profile(t0, goal if math.isinf(vmax) else p0, [], 0.0, "step")
+    if amax == INF:
+        if vmax == INF or d == 0:
+            return Profile(t0, goal if vmax == INF else p0, [], 0.0, "step")
         return Profile(t0, p0, [(abs(d) / vmax, _sign(d) * vmax, 0.0)], 0.0, "rectangle")
     a = amax
     e = d - v0 * abs(v0) / (2 * a)
-    if abs(e) < 1e-9:
+    if -1e-9 < e < 1e-9:
         if v0 == 0:
             return Profile(t0, p0, [], 0.0, "step")
         return Profile(t0, p0, [(abs(v0) / a, v0, -_sign(v0) * a)], 0.0, "triangle")
-    s = _sign(e)
+    s = 1.0 if e > 0 else -1.0
     u0, dist = s * v0, s * d
     vp = math.sqrt(max(0.0, (2 * a * dist + u0 * u0) / 2))
+    segs = []                                     # segments of positive duration, in the move's direction
     if vp <= vmax:
-        segs = [((vp - u0) / a, u0, a), (vp / a, vp, -a)]
+        dur = (vp - u0) / a
+        if dur > 0:
+            segs.append((dur, s * u0, s * a))
+        dur = vp / a
+        if dur > 0:
+            segs.append((dur, s * vp, s * -a))
         kind = "triangle"
     else:
         acc1 = a if u0 <= vmax else -a
         d1 = (vmax * vmax - u0 * u0) / (2 * acc1)
         d3 = vmax * vmax / (2 * a)
         d2 = max(0.0, dist - d1 - d3)
-        segs = [(abs(vmax - u0) / a, u0, acc1), (d2 / vmax, vmax, 0.0), (vmax / a, vmax, -a)]
+        for dur, v, acc in ((abs(vmax - u0) / a, u0, acc1), (d2 / vmax, vmax, 0.0), (vmax / a, vmax, -a)):
+            if dur > 0:
+                segs.append((dur, s * v, s * acc))
         kind = "trapezoid"
-    segs = [(dur, s * v, s * acc) for dur, v, acc in segs if dur > 0]
     return Profile(t0, p0, segs, 0.0, kind)
 
 

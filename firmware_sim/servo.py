@@ -26,8 +26,13 @@ OK, LENGTH, ACCESS, RANGE, LIMIT = None, "length", "access", "range", "limit"
 
 AMBIENT_C = 25.0
 THERMAL_TAU_S = 30.0
-THERMAL_STEP_S = 0.02
+THERMAL_STEP_S = 0.05                   # temperature steps: its time constant is 30 s
 PUSH_HOLD_S = 0.5
+
+#: bumped whenever a servo's presence on a bus may change (plugged, silent, boot time, ID or baud register):
+#: a bus rebuilds its cached rosters (who hears the host, servos by ID) when it differs from theirs
+ROSTER_EPOCH = [0]
+_ROSTER_REGS = frozenset({"id", "baud_rate"})
 
 
 class SimServo:
@@ -103,6 +108,36 @@ class SimServo:
         self._refresh(t)
 
     # ------------------------------------------------------------------ public API
+    @property
+    def silent(self) -> bool:
+        """Deaf and mute, state kept (``SimBus.silence``)."""
+        return self._silent
+
+    @silent.setter
+    def silent(self, on: bool) -> None:
+        self._silent = on
+        ROSTER_EPOCH[0] += 1
+
+    @property
+    def plugged(self) -> bool:
+        """False: powered off, off the bus (``SimBus.unplug``)."""
+        return self._plugged
+
+    @plugged.setter
+    def plugged(self, on: bool) -> None:
+        self._plugged = on
+        ROSTER_EPOCH[0] += 1
+
+    @property
+    def boot_until(self) -> float:
+        """Bus time [s] before which a rebooting servo is still booting (deaf and mute)."""
+        return self._boot_until
+
+    @boot_until.setter
+    def boot_until(self, t: float) -> None:
+        self._boot_until = t
+        ROSTER_EPOCH[0] += 1
+
     @property
     def id(self) -> int:
         """Present ID register value."""
@@ -198,6 +233,23 @@ class SimServo:
             raise SimError(f"{self.model} has no register {name!r}; choose from: "
                            f"{', '.join(self.registers)}") from None
 
+    def value_reader(self, addr: int, size: int) -> struct.Struct | None:
+        """The precompiled struct that decodes exactly the register at ``addr`` of ``size`` bytes (None: no such
+        register, or a sign-magnitude one)."""
+        reg = self.table.by_addr.get(addr)
+        return self._codec[reg.name][0] if reg is not None and reg.size == size else None
+
+    def value_decoder(self, addr: int, size: int) -> Callable[[bytes], int | str]:
+        """bytes -> the decoded value when they are exactly the register at ``addr``, else their hex."""
+        reg = self.table.by_addr.get(addr)
+        if reg is None or reg.size != size:
+            return lambda d: bytes(d).hex()
+        reader = self._codec[reg.name][0]
+        if reader is not None:
+            return lambda d: reader.unpack(d)[0]
+        big = self.big_endian
+        return lambda d: decode(reg, bytes(d), big)
+
     def has(self, name: str) -> bool:
         return name in self.table.by_name
 
@@ -221,6 +273,7 @@ class SimServo:
         """``mem`` was written directly: drop the decoded-value cache."""
         self._cache.clear()
         self._check_due = True
+        ROSTER_EPOCH[0] += 1
 
     def _written(self, names) -> None:
         """Registers ``names`` were written in ``mem``: drop their cached values (and derived ones)."""
@@ -231,12 +284,16 @@ class SimServo:
                 cache.pop(key, None)
             if name in _CONDITION_LIMITS:
                 self._check_due = True
+            if name in _ROSTER_REGS:
+                ROSTER_EPOCH[0] += 1
 
     def _set(self, name: str, value: int) -> None:
         self._cache.pop(name, None)
         if name in _DERIVED:
             for key in _DERIVED[name]:
                 self._cache.pop(key, None)
+            if name in _ROSTER_REGS:
+                ROSTER_EPOCH[0] += 1
         _, writer, mask, reg = self._codec[name]
         if writer is not None:
             writer.pack_into(self.mem, reg.addr, int(value) & mask)
@@ -401,18 +458,25 @@ class SimServo:
         """Advance physics to bus time ``t`` [s] and refresh the present-value registers."""
         if t <= self._t:
             return
-        self._before_sync(t)
+        if (self._cache.get("@hot") or self._hot())[0] > 0:    # an armed Bus Watchdog: its hook first
+            self._before_sync(t)
         prof = self._profile
         if prof is not None:
-            p, _, _ = self._state(t)
+            memo = self._memo                          # _state(t), inlined: once per servo and packet
+            if memo[0] == t and memo[1] is prof:
+                p = memo[2][0]
+            else:
+                state = prof.state(t)
+                self._memo = (t, prof, state)
+                p = state[0]
             self._p = p
-            if prof.segments and not prof.running(t):
+            if prof.segments and t >= prof._end and prof.v_end == 0.0:    # the move is over: hold
                 self._profile = motion.Profile(t, p, [], 0.0, prof.kind)
         self._t = t
         dt = t - self._t_thermal
         if dt >= THERMAL_STEP_S or self._check_due:
             self._check_due = False
-            # temperature (tau 30 s) and the conditions it drives: integrated in steps of >= 20 ms; forced
+            # temperature (tau 30 s) and the conditions it drives: integrated in steps of >= THERMAL_STEP_S; forced
             # conditions (faults, a hand's overload) are checked at once where they are set
             load = self._load(t)
             target = AMBIENT_C + 3.0 + 20.0 * load * load
@@ -423,6 +487,12 @@ class SimServo:
 
     def _before_sync(self, t: float) -> None:
         pass
+
+    def _hot(self) -> tuple[int, ...]:
+        """Registers every frame-loop packet consults, cached in ``_cache["@hot"]``; the first is the Bus
+        Watchdog (0: none on this family)."""
+        hot = self._cache["@hot"] = (0,)
+        return hot
 
     def _load(self, t: float) -> float:
         """Load as a fraction of stall torque (signed)."""
@@ -503,10 +573,14 @@ _CONDITION_LIMITS = frozenset({"shutdown", "min_voltage_limit", "max_voltage_lim
                                "unloading_condition", "alarm_led"})
 #: register -> the cached derived values ("@...") computed from it
 _DERIVED: dict[str, tuple[str, ...]] = {
-    "drive_mode": ("@frame", "@motion"), "homing_offset": ("@frame",), "operating_mode": ("@frame",),
-    "moving_threshold": ("@frame",), "profile_velocity": ("@motion",), "profile_acceleration": ("@motion",),
-    "acceleration_limit": ("@motion",), "velocity_limit": ("@motion",),
-    "min_voltage_limit": ("@volts",), "max_voltage_limit": ("@volts",), "baud_rate": ("@baud",)}
+    "drive_mode": ("@frame", "@motion", "@plan"), "homing_offset": ("@frame", "@plan"),
+    "operating_mode": ("@frame", "@hot", "@plan"), "moving_threshold": ("@frame", "@plan"),
+    "profile_velocity": ("@motion", "@plan"), "profile_acceleration": ("@motion", "@plan"),
+    "acceleration_limit": ("@motion", "@plan"), "velocity_limit": ("@motion", "@plan"),
+    "status_return_level": ("@hot",),
+    "min_voltage_limit": ("@volts",), "max_voltage_limit": ("@volts",), "baud_rate": ("@baud",), "id": (),
+    "bus_watchdog": ("@hot",), "min_position_limit": ("@hot",), "max_position_limit": ("@hot",),
+    "hardware_error_status": ("@hot",)}
 
 
 def _codecs(registers, big_endian: bool) -> dict[str, tuple[struct.Struct | None, struct.Struct | None, int, Register]]:

@@ -83,15 +83,20 @@ class Framer:
         if n <= 0:
             return
         del self.buf[:n]
+        if not self.buf:
+            self.chunks = []
+            return
         chunks = []
+        start = 0                                   # keep only the last chunk that starts at 0 and those after
         for off, t0, tb in self.chunks:
             if off >= n:
                 chunks.append((off - n, t0, tb))
+                if off == n:
+                    start = len(chunks) - 1
             else:                                   # the chunk's head is dropped: its first kept byte is n
                 chunks.append((0, t0 + (n - off) * tb, tb))
-        # keep only the last chunk that starts at 0 and everything after it
-        start = max((k for k, c in enumerate(chunks) if c[0] == 0), default=0)
-        self.chunks = chunks[start:] if self.buf else []
+                start = len(chunks) - 1
+        self.chunks = chunks[start:]
 
     def _take(self, n: int) -> tuple[bytes, float]:
         pkt = bytes(self.buf[:n])
@@ -191,6 +196,7 @@ class Engine:
         self.bus = bus
         self.framer = self.framer_type(byte_timeout)
         self._received: dict[int, tuple[int, int]] = {}
+        self._roster: Any = None         # the bus's roster for the packet being executed
         self._t = 0.0                    # reception time [s] of the packet being executed
 
     def feed(self, data: bytes, t_first: float, tb: float, host_baud: int | None) -> list[Txn]:
@@ -228,4 +234,4 @@ class Engine:
         rec["address"], rec["length"] = addr, length
         rec["register"] = self.bus.register_name(rec["ids"][0] if rec["ids"] else None, addr)
         if data is not None:
-            rec["values"] = {str(i): self.bus.decode_value(i, addr, d) for i, d in data.items()}
+            rec["values"] = self.bus.decode_values(addr, data)

@@ -2,10 +2,11 @@
 Status Return Level, broadcast rules, Fast Sync/Bulk Read chains."""
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
-from firmware_sim.codec import BROADCAST, p2_fast_status, p2_status, unstuff
+from firmware_sim.codec import BROADCAST, crc16, crc_table16, p2_fast_status, p2_status, unstuff
 from firmware_sim.engines.base import Emission, Engine, P2Framer, Txn, p2_crc_ok, record
 from firmware_sim.servo import ACCESS, LENGTH, LIMIT, RANGE
 
@@ -23,6 +24,8 @@ _CLEAR_KEY = bytes([0x01, 0x44, 0x58, 0x4C, 0x22])
 _BACKUP_KEY = bytes([0x43, 0x54, 0x52, 0x4C])
 READ_LIKE = (0x02, 0x82, 0x8A, 0x92, 0x9A)
 PROTOCOL = "dynamixel2"
+_LINK4 = struct.Struct("<BB4sH")          # a Fast Sync Read link of 4 data bytes: ERR ID DATA CRC
+_CRC = struct.Struct("<H")
 
 
 class Dxl2Engine(Engine):
@@ -30,16 +33,21 @@ class Dxl2Engine(Engine):
 
     framer_type = P2Framer
 
+    def __init__(self, bus, byte_timeout: float | None) -> None:
+        super().__init__(bus, byte_timeout)
+        self._handlers = {inst: getattr(self, f"_{name}") for inst, name in NAMES.items()}
+
     # ------------------------------------------------------------------ dispatch
     def process(self, pkt: bytes, t: float, host_baud: int | None) -> Txn:
         dev_id = pkt[4]
         self._t = t
-        listeners: list["DxlServo"] = self.bus.listeners(host_baud, t)  # type: ignore[assignment]
+        roster = self._roster = self.bus.roster(host_baud, t)
+        listeners: list["DxlServo"] = roster.listeners  # type: ignore[assignment]
         if not p2_crc_ok(pkt):
             inst = pkt[7] if len(pkt) > 9 else -1
             txn = Txn(t, record(t, PROTOCOL, NAMES.get(inst, f"0x{inst & 0xFF:02X}"), [dev_id], ok=False))
             if dev_id != BROADCAST:
-                addressed = self._sync([s for s in listeners if s.id == dev_id], t)
+                addressed = self._sync(roster.by_id.get(dev_id, []), t)  # type: ignore[arg-type]
                 txn.slots = self._unicast(addressed, inst, lambda s: (CRC, b""))
             return txn
         body = unstuff(pkt[7:-2])
@@ -47,10 +55,12 @@ class Dxl2Engine(Engine):
         name = NAMES.get(inst, f"0x{inst:02X}")
         txn = Txn(t, record(t, PROTOCOL, name, [dev_id]))
         targets: Sequence["DxlServo"] = listeners if dev_id == BROADCAST else \
-            [s for s in listeners if s.id == dev_id]
-        for s in targets:
-            s.note_rx(t)                # physics advances lazily: each handler syncs the servos it touches
-        handler = getattr(self, f"_{name}", None)
+            roster.by_id.get(dev_id, [])  # type: ignore[assignment]
+        for s in targets:               # note_rx(t), inlined: physics advances lazily, each handler syncs the
+            if (s._cache.get("@hot") or s._hot())[0] > 0:    # servos it touches; an armed Bus Watchdog now
+                s.sync(t)
+            s._last_rx = t
+        handler = self._handlers.get(inst) if inst in NAMES else None
         if handler is None:
             if dev_id != BROADCAST:
                 txn.slots = self._unicast(targets, inst, lambda s: (INSTRUCTION, b""))
@@ -66,7 +76,7 @@ class Dxl2Engine(Engine):
     def _should_reply(self, s: "DxlServo", inst: int) -> bool:
         if inst == 0x01:
             return True
-        srl = s._get("status_return_level")
+        srl = (s._cache.get("@hot") or s._hot())[5]
         return srl >= 1 if inst in READ_LIKE else srl >= 2
 
     def _unicast(self, targets: Sequence["DxlServo"], inst: int,
@@ -198,6 +208,9 @@ class Dxl2Engine(Engine):
 
     def _group_read(self, txn: Txn, targets, items: list[tuple[int, int, int]], inst: int, fast: bool) -> None:
         """Sync/Bulk Read (normal: one status per ID in request order; fast: one chained packet)."""
+        if fast and self._roster.unique and not self.bus.faults_pending() and self.bus.latency_timer == 0:
+            self._fast_chain(txn, items, inst)
+            return
         by_id: dict[int, list["DxlServo"]] = {}
         for s in targets:
             by_id.setdefault(s.id, []).append(s)
@@ -237,6 +250,47 @@ class Dxl2Engine(Engine):
             txn.slots.append(slot)
             pos += seg_len
 
+    def _fast_chain(self, txn: Txn, items: list[tuple[int, int, int]], inst: int) -> None:
+        """Fast Sync/Bulk Read when no two listeners share an ID and no reply fault is pending: the chain
+        built in one pass, as one emission (the links follow each other without a gap: the same bytes at the
+        same times as one emission per link)."""
+        by_id = self._roster.by_id
+        t = txn.t
+        announced = 1
+        for item in items:
+            announced += item[2] + 4
+        out = bytearray(b"\xff\xff\xfd\x00\xfe")
+        out += bytes((announced & 0xFF, announced >> 8, 0x55))
+        crc = crc16(out)
+        first = None
+        read_one, t16 = self._read_one, crc_table16()
+        for sid, addr, length in items:
+            group = by_id.get(sid)
+            if group is None:
+                break                                     # the chain stops at a missing device
+            s = group[0]
+            if not s.fast_read or (s._cache.get("@hot") or s._hot())[5] < 1:    # Status Return Level 0
+                break
+            s.sync(t)
+            err, data = read_one(s, addr, length)
+            e = err | (0x80 if (s._cache.get("@hot") or s._hot())[4] else 0)    # status_error()
+            if err:
+                data = bytes(length)
+            if length == 4:                               # the frame loop's read: three CRC lookups
+                w = int.from_bytes(data, "big")
+                crc = t16[t16[t16[crc ^ (e << 8 | sid)] ^ (w >> 16)] ^ (w & 0xFFFF)]
+                out += _LINK4.pack(e, sid, data, crc)
+            else:
+                crc = crc16(bytes((e, sid)) + data, crc)
+                out += bytes((e, sid))
+                out += data
+                out += _CRC.pack(crc)
+            crc = t16[crc ^ ((crc & 0xFF) << 8 | crc >> 8)]      # the CRC bytes enter the next CRC
+            if first is None:
+                first = s
+        if first is not None:
+            txn.slots.append([Emission(first, bytes(out), chain=True)])
+
     def _sync_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float, fast: bool = False) -> None:
         if dev_id != BROADCAST or len(params) < 5:
             return
@@ -244,7 +298,10 @@ class Dxl2Engine(Engine):
         ids = list(params[4:])
         txn.record.update(ids=ids)
         self._describe(txn, addr, length)
-        self._group_read(txn, targets, [(i, addr, length) for i in ids], 0x8A if fast else 0x82, fast)
+        items = []
+        for i in ids:
+            items.append((i, addr, length))
+        self._group_read(txn, targets, items, 0x8A if fast else 0x82, fast)
 
     def _fast_sync_read(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
         self._sync_read(txn, dev_id, targets, params, t, fast=True)
@@ -278,10 +335,18 @@ class Dxl2Engine(Engine):
             chunks[body[k]] = body[k + 1:k + 1 + length]
         txn.record.update(ids=list(chunks))
         self._describe(txn, addr, length, chunks)
+        roster = self._roster
+        if roster.unique and targets is roster.listeners:   # each ID one servo: straight to it
+            by_id = roster.by_id
+            for sid, data in chunks.items():
+                group = by_id.get(sid)
+                if group is not None:
+                    group[0].protocol_write(addr, data, t)
+            return
         for s in targets:
-            data = chunks.get(s.id)
-            if data is not None:
-                s.protocol_write(addr, data, t)
+            item = chunks.get(s.id)
+            if item is not None:
+                s.protocol_write(addr, item, t)
 
     def _bulk_write(self, txn: Txn, dev_id: int, targets, params: bytes, t: float) -> None:
         if dev_id != BROADCAST:
