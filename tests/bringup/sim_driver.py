@@ -85,3 +85,17 @@ class FactorySim(Proc):
         reply = self.expect("\n", timeout=15)
         assert reply.startswith("ok"), f"{text!r} -> {reply!r}"
         return reply
+
+
+def patient_buses(rig: Path, timeout_ms: int = 100) -> None:
+    """Give every bus of the rig file ``rig`` a reply timeout of ``timeout_ms`` (a test budget: the
+    simulator is another process on a loaded 2-core machine, and a 20 ms timeout there reads as every servo
+    dropping out at once). The rig files' buses are one flow mapping per line."""
+    import re
+    lines = rig.read_text().splitlines(keepends=True)
+    for i, line in enumerate(lines):
+        if re.match(r"\s+[\w-]+: \{driver: ", line):
+            line = re.sub(r",\s*timeout_ms: *\d+", "", line)
+            lines[i] = re.sub(r"\}\s*(#.*)?$", lambda m: f", timeout_ms: {timeout_ms}}}" + (
+                f"  {m.group(1)}" if m.group(1) else "") + "\n", line, count=1)
+    rig.write_text("".join(lines))

@@ -10,7 +10,7 @@ import time
 import pytest
 import yaml
 
-from sim_driver import ROOT, FactorySim, Proc, factory_sim_available
+from sim_driver import ROOT, FactorySim, Proc, factory_sim_available, patient_buses
 
 pytestmark = [pytest.mark.timeout(300),
               pytest.mark.skipif(not factory_sim_available(), reason="needs puppet sim --factory (sim branch)")]
@@ -21,6 +21,7 @@ def test_factory_box_to_running_script_over_a_pty(tmp_path, rig_name, script):
     import puppet
     rig = tmp_path / f"{rig_name}.yaml"
     rig.write_text((ROOT / "configs" / "rigs" / f"{rig_name}.yaml").read_text())
+    patient_buses(rig)
     loaded = puppet.load_rig(rig, calibration=False)
     dofs = list(loaded.servos)
     sim = FactorySim(rig)

@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from sim_driver import ROOT, FactorySim, Proc, factory_sim_available
+from sim_driver import ROOT, FactorySim, Proc, factory_sim_available, patient_buses
 
 DOC = ROOT / "docs" / "hardware.md"
 PORTS = {"/dev/ttyACM0": "so101_arm", "/dev/ttyUSB0": "animatronic_head"}
@@ -51,6 +51,8 @@ def test_root_blocks_are_valid_shell_and_the_udev_rule_is_well_formed():
 def test_every_command_runs_on_the_factory_simulator(tmp_path):
     import puppet
     shutil.copytree(ROOT / "configs", tmp_path / "configs")
+    for rig in set(PORTS.values()):
+        patient_buses(tmp_path / "configs" / "rigs" / f"{rig}.yaml")
     sims = {dev: FactorySim(tmp_path / "configs" / "rigs" / f"{rig}.yaml") for dev, rig in PORTS.items()}
     try:
         for cmd in commands():
