@@ -99,3 +99,8 @@ class SafetyError(PuppetError):
 
 class EmergencyStop(SafetyError):
     """The emergency stop is engaged: no goal is sent until it is released."""
+
+
+class RemoteError(BusError):
+    """A remote rig (``zenoh:NAME``) could not be reached, did not answer in time, or failed in a way that is
+    not itself a puppet error (the message names the daemon and what was asked)."""

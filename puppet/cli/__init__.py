@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "puppet.cli.motion_commands",   # run, play, record, render
     "puppet.cli.puppeteering_commands",  # follow, mocap, live
     "puppet.cli.bringup_commands",  # find-port, setup, servo
+    "puppet.cli.remote_commands",   # serve, show
 ]
 
 

@@ -90,6 +90,20 @@ class SafetySpec:
     outside_limits_at_start: str = "ramp"
 
 
+@dataclass
+class NetworkSpec:
+    """How a rig daemon (``puppet serve``) treats its network, SI units.
+
+    Attributes:
+        timeout: deadman time [s]: streamed targets older than this are dropped and the rig holds.
+        on_timeout: ``hold`` (keep the goals where they are) or the name of a pose to ramp to (through the
+            safety layer, at the slew limits).
+    """
+
+    timeout: float = 0.25
+    on_timeout: str = "hold"
+
+
 @dataclass(frozen=True)
 class Rig:
     """A loaded, validated rig.
@@ -103,6 +117,7 @@ class Rig:
         poses: pose name -> {DoF name: value [rad or m]} (partial poses allowed: other DoFs neutral).
         rest_pose: the pose IK's null space pulls toward (name), or ``None`` for neutral.
         safety: motion limits and start/exit behaviour.
+        network: the deadman of a rig daemon (``network:`` in the rig file).
     """
 
     name: str
@@ -113,6 +128,7 @@ class Rig:
     poses: dict[str, dict[str, float]]
     rest_pose: str | None
     safety: SafetySpec
+    network: NetworkSpec = field(default_factory=NetworkSpec)
 
     def pose(self, name: str) -> np.ndarray:
         """The named pose as a full state vector q (order ``skeleton.dof_names``) [rad or m]."""

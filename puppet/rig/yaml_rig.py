@@ -15,13 +15,13 @@ from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import quat_to_matrix, rpy_to_matrix
 from puppet.rig.fields import Fields
 from puppet.rig.yaml_io import LineDict, line_of
-from puppet.rig.model import BusSpec, Rig, SafetySpec, ServoSpec, pose_vector
+from puppet.rig.model import BusSpec, NetworkSpec, Rig, SafetySpec, ServoSpec, pose_vector
 from puppet.servos.models import MODELS, ServoModel
 from puppet.servos.protocols import drivers, protocols
 from puppet.servos.units import JointMapping
 
 TOP_KEYS = ["name", "description", "buses", "joints", "urdf", "servos", "limits", "effectors", "poses", "ik",
-            "safety"]
+            "safety", "network"]
 JOINT_KEYS = ["parent", "type", "offset", "orientation", "axis", "limits", "servo", "max_velocity",
               "max_acceleration", "dofs", "description"]
 DOF_KEYS = ["name", "axis", "limits", "servo", "max_velocity", "max_acceleration"]
@@ -97,7 +97,7 @@ def build_rig(doc: Any, path: Path, calibration: dict[str, dict] | None = None) 
         skeleton = Skeleton(joints, effectors, rest=rest)
     name = doc.get("name", path.stem)
     return Rig(name=str(name), path=path, skeleton=skeleton, buses=buses, servos=servos, poses=poses,
-               rest_pose=rest_pose, safety=safety)
+               rest_pose=rest_pose, safety=safety, network=_network(f, doc.get("network"), poses, doc))
 
 
 def _urdf_skeleton(f: Fields, doc: dict, path: Path) -> tuple[list[Joint], list[Effector], dict]:
@@ -486,3 +486,12 @@ def _safety(f: Fields, doc: Any, kinds: Mapping[str, str], dof_docs: dict, poses
                        "outside_limits_at_start", ["ramp", "refuse"])
     return SafetySpec(max_velocity=vmax, max_acceleration=amax, startup_duration=startup, exit_pose=exit_pose,
                       exit_torque=torque, watchdog=watchdog, outside_limits_at_start=outside)
+
+
+def _network(f: Fields, doc: Any, poses: dict, top: dict) -> NetworkSpec:
+    """``network:``: the deadman of ``puppet serve`` (``timeout_ms``; ``on_timeout``: hold or a pose name)."""
+    doc = f.mapping(doc, "network", ["timeout_ms", "on_timeout"], container=top, item="network")
+    timeout = f.number(doc.get("timeout_ms", 250), "network.timeout_ms", doc, "timeout_ms", 10, 10000) / 1000.0
+    on_timeout = f.string(doc.get("on_timeout", "hold"), "network.on_timeout", doc, "on_timeout",
+                          ["hold", *poses])
+    return NetworkSpec(timeout=timeout, on_timeout=on_timeout)

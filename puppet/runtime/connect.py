@@ -14,11 +14,13 @@ if TYPE_CHECKING:
     from puppet.rig.model import Rig
 
 RIG_PORTS = "rig"
+#: ``port`` prefix of a rig served by ``puppet serve`` (``zenoh:NAME`` or ``zenoh:NAME@ENDPOINT``)
+REMOTE_PREFIX = "zenoh:"
 
 
 def connect(rig: "Rig", port: str | Mapping[str, str] | None = None, *, timing: str = "instant",
             virtual_time: bool = False, log: str | None = None, start: bool = False,
-            accept_servo_state: bool = False) -> LiveRig:
+            accept_servo_state: bool = False) -> LiveRig:  # a RemoteLiveRig for ``zenoh:NAME``
     """Connect to a rig's buses and return a ``LiveRig`` (a context manager).
 
     Args:
@@ -35,9 +37,19 @@ def connect(rig: "Rig", port: str | Mapping[str, str] | None = None, *, timing: 
         accept_servo_state: adopt servos whose stored state (offset, direction bit, position limits)
             differs from what the rig and its calibration expect, instead of raising ``ServoStateError``.
 
+    ``port="zenoh:NAME"`` (or ``zenoh:NAME@tcp/HOST:PORT``) returns a ``RemoteLiveRig`` driving the rig served by
+    ``puppet serve --name NAME`` (same API and errors; docs/remote.md); ``timing``, ``log`` and
+    ``accept_servo_state`` are then the daemon's options, and ``virtual_time`` is refused.
+
     Raises ``BusInitError`` (port missing or held by another process, servo missing, wrong model),
     ``ServoStateError`` (stored servo state), ``ConfigError`` (bad arguments).
     """
+    if isinstance(port, str) and port.startswith(REMOTE_PREFIX):
+        if virtual_time:
+            raise ConfigError("<connect>", "virtual_time", "virtual time runs on the in-process simulator only, "
+                              f"not on a served rig ({port})")
+        from puppet.remote.client import connect_remote
+        return connect_remote(rig, port)  # type: ignore[return-value]
     if isinstance(port, Mapping):
         for b in port:
             if b not in rig.buses:
