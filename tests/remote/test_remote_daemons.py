@@ -1,0 +1,238 @@
+"""Daemons on loopback, each ``puppet serve`` its own process on its own simulated bus, driven from clients:
+two daemons from one client, a show across three, a missing daemon, a client killed mid-stream and a network
+cut mid-stream (the deadman holds), and every servo's traffic log checked for the safety invariants (goals
+inside the tick limits, no step beyond the slew limit)."""
+from __future__ import annotations
+
+import math
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+import puppet
+from puppet.errors import RemoteError
+from puppet.safety import MAX_STEP, limits_from_rig
+
+from remote_helpers import REPO, RIGS, free_port
+
+pytestmark = pytest.mark.timeout(180)
+ARM3 = REPO / "tests" / "bus" / "rigs" / "arm3.yaml"
+HEAD = RIGS / "animatronic_head.yaml"
+
+
+def check_invariants(goals, rig):
+    """Every goal inside its DoF's tick limits and within the slew limit of the previous one (+1 tick)."""
+    limits = limits_from_rig(rig)
+    by_id = {s.id: limits[d] for d, s in rig.servos.items()}
+    last = {}
+    for t, sid, v in goals:
+        lim = by_id[sid]
+        assert lim.tick_lo <= v <= lim.tick_hi, (sid, v)
+        if sid in last:
+            t0, v0 = last[sid]
+            bound = lim.max_velocity * min(t - t0, MAX_STEP) * abs(lim.mapping.scale) + 1.0 + 1e-6
+            assert abs(v - v0) <= bound, (sid, t0, v0, t, v)
+        last[sid] = (t, v)
+    assert last, "no goal reached the servos"
+
+
+def held_in_last(goals, seconds):
+    """Per servo, the distinct goals of the last ``seconds`` of the log, and how many goal writes that was."""
+    end = goals[-1][0]
+    window = [(sid, v) for t, sid, v in goals if t >= end - seconds]
+    values = {}
+    for sid, v in window:
+        values.setdefault(sid, set()).add(v)
+    return values, len(window)
+
+
+def test_two_daemons_driven_from_one_client(daemon_proc):
+    rig = puppet.load_rig(ARM3)
+    a = daemon_proc(ARM3, "left")
+    b = daemon_proc(ARM3, "right")
+    with puppet.connect(rig, f"zenoh:left@{a.endpoint}") as left, \
+            puppet.connect(rig, f"zenoh:right@{b.endpoint}") as right:
+        left.move_to(left.pose("up"), 0.5)
+        right.move_to({"shoulder": -0.4}, 0.5)
+        time.sleep(0.5)
+        pl, pr = left.read_positions(), right.read_positions()
+    assert pl["shoulder"] == pytest.approx(math.radians(45), abs=0.01)
+    assert pr["shoulder"] == pytest.approx(-0.4, abs=0.01)
+    assert pl["elbow"] != pytest.approx(pr["elbow"], abs=0.01)     # each daemon drove its own bus only
+    for d in (a, b):
+        check_invariants(d.goals(), rig)
+
+
+def _show_file(tmp_path, cues, endpoints):
+    lines = ["name: t", f"connect: [{', '.join(endpoints)}]", "rigs:"]
+    for name, script, at in cues:
+        lines.append(f"  {name}: {{script: {REPO / 'configs' / 'scripts' / script}, at: {at}}}")
+    p = tmp_path / "show.yaml"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_a_show_across_three_daemons_starts_in_sync(daemon_proc, tmp_path):
+    procs = [daemon_proc(HEAD, n) for n in ("ann", "ben", "cy")]
+    show = _show_file(tmp_path, [("ann", "nod.yaml", 0), ("ben", "look_around.yaml", 0.2), ("cy", "nod.yaml", 0)],
+                      [p.endpoint for p in procs])
+    res = subprocess.run([sys.executable, "-m", "puppet", "show", str(show)], capture_output=True, text=True,
+                         timeout=120, cwd=REPO)
+    assert res.returncode == 0, res.stdout + res.stderr
+    skews = {m[0]: float(m[1]) for m in re.findall(r"(\w+): \S+ at \+\S+ s: \d+ frames, start skew ([-+\d.]+) ms",
+                                                  res.stdout)}
+    assert set(skews) == {"ann", "ben", "cy"}, res.stdout
+    assert all(abs(s) < 100 for s in skews.values()), skews    # figures: benchmarks/show.py
+    assert "puppet show: OK (3 rigs" in res.stdout
+    rig = puppet.load_rig(HEAD)
+    for p in procs:
+        goals = p.goals()
+        check_invariants(goals, rig)
+        assert len({v for _, _, v in goals}) > 20              # each puppet really played its script
+
+
+def test_a_missing_daemon_is_reported_before_anything_moves(daemon_proc, tmp_path):
+    a = daemon_proc(HEAD, "here")
+    time.sleep(0.5)
+    before = a.goals()
+    ghost = f"tcp/127.0.0.1:{free_port()}"
+    show = _show_file(tmp_path, [("here", "nod.yaml", 0), ("ghost", "nod.yaml", 0)], [a.endpoint, ghost])
+    res = subprocess.run([sys.executable, "-m", "puppet", "show", str(show), "--find-timeout", "1"],
+                         capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert res.returncode == 1
+    assert "daemon not found: ghost (found: here); nothing was moved" in res.stderr
+    held = {}
+    for _, sid, v in before:
+        held[sid] = v
+    after = [(sid, v) for t, sid, v in a.goals() if t > before[-1][0]]
+    assert after and all(v == held[sid] for sid, v in after)   # still holding where it was
+
+
+CLIENT = """
+import math, sys, puppet
+rig = puppet.load_rig(sys.argv[1])
+live = puppet.connect(rig, sys.argv[2])
+print("streaming", flush=True)
+live.stream(lambda t: {"shoulder": 0.5 * math.sin(2 * t), "elbow": -0.3}, rate=50)
+"""
+
+
+def test_a_client_killed_mid_stream_leaves_the_daemon_holding(daemon_proc):
+    rig = puppet.load_rig(ARM3)
+    d = daemon_proc(ARM3, "solo")
+    client = subprocess.Popen([sys.executable, "-c", CLIENT, str(ARM3), f"zenoh:solo@{d.endpoint}"],
+                              stdout=subprocess.PIPE, text=True, cwd=REPO)
+    try:
+        assert client.stdout.readline().strip() == "streaming"
+        time.sleep(1.5)
+        moving, _ = held_in_last(d.goals(), 0.5)
+        assert len(moving[1]) > 5                      # it was following the stream
+    finally:
+        client.send_signal(signal.SIGKILL)
+        client.wait()
+    time.sleep(rig.network.timeout + 1.5)
+    goals = d.goals()
+    values, writes = held_in_last(goals, 1.0)
+    assert all(len(v) == 1 for v in values.values()), values      # holding: one goal per servo
+    assert writes >= 3 * 30                             # still sending frames (held), not gone silent
+    check_invariants(goals, rig)
+    assert "deadman" in d.output()
+    with puppet.connect(rig, f"zenoh:solo@{d.endpoint}") as live:    # and it still serves
+        assert live.problems() == []
+
+
+class Proxy:
+    """A TCP forwarder 127.0.0.1:port -> target port; ``cut()`` drops every connection and stops listening
+    (the client's network goes away)."""
+
+    def __init__(self, target):
+        self.target = target
+        self.sock = socket.socket()
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen()
+        self.port = self.sock.getsockname()[1]
+        self.conns = []
+        self.alive = True
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self):
+        while self.alive:
+            try:
+                c, _ = self.sock.accept()
+            except OSError:
+                return
+            if not self.alive:
+                c.close()
+                return
+            u = socket.create_connection(("127.0.0.1", self.target))
+            self.conns += [c, u]
+            for x, y in ((c, u), (u, c)):
+                threading.Thread(target=self._pump, args=(x, y), daemon=True).start()
+
+    def _pump(self, x, y):
+        try:
+            while data := x.recv(65536):
+                y.sendall(data)
+        except OSError:
+            pass
+
+    def cut(self):
+        self.alive = False
+        try:
+            self.sock.shutdown(socket.SHUT_RDWR)      # wakes the blocked accept (a close alone does not)
+        except OSError:
+            pass
+        self.sock.close()
+        for c in self.conns:
+            try:
+                c.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            c.close()
+
+
+def test_a_network_cut_mid_stream_trips_the_deadman_and_the_rig_holds(fs, served):
+    rig = puppet.load_rig(ARM3)
+    daemon, ep = served(rig)
+    proxy = Proxy(int(ep.rsplit(":", 1)[1]))
+    import zenoh
+    from puppet.remote.client import connect_remote
+    from puppet.remote.wire import zenoh_config
+    conf = zenoh_config([], [f"tcp/127.0.0.1:{proxy.port}"])
+    conf.insert_json5("scouting/gossip/enabled", "false")   # the proxy is the client's only way to the daemon
+    session = zenoh.open(conf)
+    live = connect_remote(rig, f"zenoh:{daemon.name}", session=session)
+    sim = daemon.live.simulator["main"]
+    errors = []
+
+    def stream():
+        try:
+            live.stream(lambda t: None if t > 4.0 else {"shoulder": 0.5 * math.sin(2 * t)}, rate=50)
+        except RemoteError as exc:
+            errors.append(exc)
+    th = threading.Thread(target=stream)
+    th.start()
+    time.sleep(1.5)
+    n0 = len(sim.log_records)
+    proxy.cut()
+    time.sleep(rig.network.timeout + 1.2)
+    th.join(timeout=30)
+    live.close()
+    session.close()
+    goals = [(r["t"], int(s), v) for r in sim.log_records[n0:] if r.get("register") == "goal_position"
+             and r.get("values") for s, v in r["values"].items()]
+    values, writes = held_in_last(goals, 0.8)
+    assert all(len(v) == 1 for v in values.values()), values
+    assert writes > 3 * 20
+    assert daemon.deadman_trips >= 1
+    assert errors and "not reachable" in str(errors[0])     # the client is told, not left believing
+    check_invariants([(r["t"], int(s), v) for r in sim.log_records if r.get("register") == "goal_position"
+                      and r.get("values") for s, v in r["values"].items()], rig)
+
