@@ -236,3 +236,24 @@ def test_a_network_cut_mid_stream_trips_the_deadman_and_the_rig_holds(fs, served
     check_invariants([(r["t"], int(s), v) for r in sim.log_records if r.get("register") == "goal_position"
                       and r.get("values") for s, v in r["values"].items()], rig)
 
+
+
+def test_the_deadman_ramps_to_the_configured_safe_pose_never_extrapolating(fs, served, tmp_path):
+    p = tmp_path / "arm3.yaml"
+    p.write_text(ARM3.read_text() + "network: {timeout_ms: 100, on_timeout: rest}\n")
+    rig = puppet.load_rig(p)
+    daemon, ep = served(rig)
+    sim = daemon.live.simulator["main"]
+    with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live:
+        for _ in range(40):                       # targets outside any client stream: the idle hold follows them
+            live.publish_target({"shoulder": 0.6, "elbow": -0.2, "wrist": 0.2})
+            time.sleep(0.02)
+        assert sim.servo(1).read("goal_position") == limits_from_rig(rig)["shoulder"].to_ticks(0.6)
+        time.sleep(2.5)                           # targets stopped: deadman, then the ramp to `rest`
+    rest = live.pose("rest")
+    limits = limits_from_rig(rig)
+    for d, s in rig.servos.items():
+        assert sim.servo(s.id).read("goal_position") == limits[d].to_ticks(rest[d]), d
+    assert daemon.deadman_trips == 1
+    check_invariants([(r["t"], int(s), v) for r in sim.log_records if r.get("register") == "goal_position"
+                      and r.get("values") for s, v in r["values"].items()], rig)
