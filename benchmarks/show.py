@@ -118,10 +118,9 @@ def show_skews(eps: dict[str, str], tmp: Path, shows: int) -> list[tuple[list[fl
                                                    for n in eps))
     out = []
     for _ in range(shows):
-        log = tmp / "show.out"
-        with open(log, "w") as fh:
-            status = run_show(load_show(p), list(eps.values()), out=fh)
-        text = log.read_text()
+        lines: list[str] = []
+        status = run_show(load_show(p), list(eps.values()), lambda line, _err, keep=lines: keep.append(line))
+        text = "\n".join(lines)
         skews = [float(x) for x in re.findall(r"start skew ([-+\d.]+) ms", text)]
         if status != 0 or len(skews) != len(eps):
             print(f"       a show FAILED (reported, not counted): {text.strip().splitlines()[-3:]}")

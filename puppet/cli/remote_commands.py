@@ -50,9 +50,11 @@ def cmd_show(args: argparse.Namespace) -> int:
 
     show = load_show(args.show)
     endpoints = args.connect or show.connect
+    def say(line: str, error: bool) -> None:
+        print(line, file=sys.stderr if error else sys.stdout, flush=True)
     if args.stop:
-        return stop_show(show, endpoints)
-    return run_show(show, endpoints, lead=args.lead, find_timeout=args.find_timeout)
+        return stop_show(show, endpoints, say)
+    return run_show(show, endpoints, say, lead=args.lead, find_timeout=args.find_timeout)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -51,8 +51,8 @@ class Remote:
 
     def send(self, op: str, timeout: float = QUERY_TIMEOUT, **args: Any) -> Any:
         """Send query ``op`` without waiting; ``collect`` its reply."""
-        return self.session.get(wire.key(self.name, "cmd"), payload=wire.encode({"op": op, "args": args}),
-                                timeout=timeout)
+        msg = {"op": op, "args": args, "timeout": timeout}
+        return self.session.get(wire.key(self.name, "cmd"), payload=wire.encode(msg), timeout=timeout)
 
     def collect(self, handler: Any, op: str, timeout: float) -> Any:
         for reply in handler:

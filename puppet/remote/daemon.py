@@ -55,6 +55,7 @@ class Job:
     done: threading.Event = field(default_factory=threading.Event)
     result: Any = None
     error: BaseException | None = None
+    expires: float = math.inf          # the caller gives up then (daemon monotonic clock [s]): not run after it
 
 
 @dataclass
@@ -200,6 +201,8 @@ class RigDaemon:
                 if op == "prepare":               # compile here: the worker keeps the frames going meanwhile
                     args["_timeline"] = self._timeline(args)
                 job = Job(op, args)
+                if isinstance(msg.get("timeout"), (int, float)):
+                    job.expires = time.monotonic() + float(msg["timeout"])
                 self._jobs.put(job)
                 with self._target_lock:
                     self._new_target.notify_all()        # a stream waiting for a target looks at the queue
@@ -304,6 +307,9 @@ class RigDaemon:
 
     def _do(self, job: Job) -> None:
         try:
+            if time.monotonic() > job.expires:    # its caller has given up: running it now would surprise
+                raise RemoteError(f"daemon {self.name!r}: {job.op} not run: it waited behind another motion "
+                                  "longer than the caller's timeout")
             job.result = self._execute(job.op, job.args)
         except BaseException as exc:  # noqa: BLE001 - handed back to the query's thread
             job.error = exc

@@ -10,9 +10,9 @@ for that instant on its own clock and reports when its first frame went out: the
 """
 from __future__ import annotations
 
-import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -140,21 +140,23 @@ def find_daemons(session: Any, names: list[str], timeout: float) -> dict[str, Re
     return remotes
 
 
-def run_show(show: Show, endpoints: list[str], lead: float = 0.5, find_timeout: float = 3.0,
-             out: Any = None) -> int:
-    """Play ``show`` on its daemons; print each daemon's outcome and start skew and the verdict; returns the
+#: where a show's lines go: ``say(line, is_error)`` (the CLI prints them to stdout / stderr)
+Say = Callable[[str, bool], None]
+
+
+def run_show(show: Show, endpoints: list[str], say: Say, lead: float = 0.5, find_timeout: float = 3.0) -> int:
+    """Play ``show`` on its daemons; ``say`` each daemon's outcome and start skew and the verdict; returns the
     exit status (0 OK, 1 a failure, 130 interrupted)."""
-    out = out or sys.stdout
     if not 0.05 <= lead <= 60:
         raise ConfigError("--lead", "", f"must be in 0.05..60 s, got {lead:g}")
     session = wire.open_session((), endpoints or [wire.DEFAULT_ENDPOINT])
     try:
-        return _run(show, session, lead, find_timeout, out)
+        return _run(show, session, lead, find_timeout, say)
     finally:
         session.close()
 
 
-def _run(show: Show, session: Any, lead: float, find_timeout: float, out: Any) -> int:
+def _run(show: Show, session: Any, lead: float, find_timeout: float, say: Say) -> int:
     cues = show.cues
     remotes = find_daemons(session, [c.daemon for c in cues], find_timeout)
     texts = {c.daemon: c.script.read_text(encoding="utf-8") for c in cues}
@@ -169,9 +171,9 @@ def _run(show: Show, session: Any, lead: float, find_timeout: float, out: Any) -
         raise RemoteError("; ".join(f"{c.daemon} ({c.script.name}): {e}" for c, e in failed) + "; nothing was moved")
     offsets = dict(zip([c.daemon for c in cues], [r for r, _ in _each(lambda c: clock_offset(remotes[c.daemon]),
                                                                            cues)]))
-    print(f"show {show.name!r}: {len(cues)} daemons found ("
+    say(f"show {show.name!r}: {len(cues)} daemons found ("
           + ", ".join(f"{d}: clock {o[0] * 1e3:+.1f} ms, round trip {o[1] * 1e3:.1f} ms" for d, o in offsets.items())
-          + "); lead-in to the first frames", file=out, flush=True)
+          + "); lead-in to the first frames", False)
 
     def prepare(c: Cue) -> Any:
         return remotes[c.daemon].ask("prepare", timeout=120.0, script=texts[c.daemon], file=str(c.script),
@@ -180,53 +182,53 @@ def _run(show: Show, session: Any, lead: float, find_timeout: float, out: Any) -
     bad = [(c, e) for c, (_, e) in zip(cues, prepared) if e is not None]
     if bad:
         stop_all(remotes)
-        print("puppet show: FAILED: " + "; ".join(f"{c.daemon}: {e}" for c, e in bad), file=sys.stderr)
+        say("puppet show: FAILED: " + "; ".join(f"{c.daemon}: {e}" for c, e in bad), True)
         return 1
     start = time.time() + lead
     for c in cues:
         remotes[c.daemon].ask("start", run=runs[c.daemon], at=start + offsets[c.daemon][0] + c.at)
-    print(f"show {show.name!r} starts at {time.strftime('%H:%M:%S', time.localtime(start))}"
-          f".{int(start * 1000) % 1000:03d} (in {lead:g} s)", file=out, flush=True)
+    say(f"show {show.name!r} starts at {time.strftime('%H:%M:%S', time.localtime(start))}"
+          f".{int(start * 1000) % 1000:03d} (in {lead:g} s)", False)
     longest = max(float(r["duration"]) + c.at for c, (r, _) in zip(cues, prepared))
     try:
         results = _each(lambda c: remotes[c.daemon].ask("result", timeout=longest + lead + 60.0,
                                                         run=runs[c.daemon], wait=longest + lead + 30.0), cues)
     except KeyboardInterrupt:
         stop_all(remotes)
-        print("show interrupted: stop sent to every daemon", file=sys.stderr)
+        say("show interrupted: stop sent to every daemon", True)
         return 130
-    return report(show, cues, results, out)
+    return report(show, cues, results, say)
 
 
-def report(show: Show, cues: list[Cue], results: list[tuple[Any, BaseException | None]], out: Any) -> int:
+def report(show: Show, cues: list[Cue], results: list[tuple[Any, BaseException | None]], say: Say) -> int:
     """Print one line per daemon and the verdict; returns the exit status."""
     problems: list[str] = []
     skews = []
     for c, (r, err) in zip(cues, results):
         if err is not None:
             problems.append(f"{c.daemon}: {err}")
-            print(f"  {c.daemon}: {err}", file=out)
+            say(f"  {c.daemon}: {err}", False)
             continue
         if not r.get("played"):
             why = r.get("why") or (r.get("error") or {}).get("message", "did not play")
             problems.append(f"{c.daemon}: {why}")
-            print(f"  {c.daemon}: did not play: {why}", file=out)
+            say(f"  {c.daemon}: did not play: {why}", False)
             continue
         skew = r.get("skew")
         if skew is not None:
             skews.append(float(skew))
         stopped = " (stopped)" if r.get("stopped") else ""
-        print(f"  {c.daemon}: {c.script.name} at +{c.at:g} s: {r['frames']} frames, start skew "
-              f"{'?' if skew is None else f'{skew * 1e3:+.2f} ms'}, {r['deadline_misses']} deadline misses{stopped}",
-              file=out)
+        shown = "?" if skew is None else f"{skew * 1e3:+.2f} ms"
+        say(f"  {c.daemon}: {c.script.name} at +{c.at:g} s: {r['frames']} frames, start skew {shown}, "
+            f"{r['deadline_misses']} deadline misses{stopped}", False)
         problems.extend(f"{c.daemon}: {p}" for p in r.get("problems", []))
         if r.get("stopped"):
             problems.append(f"{c.daemon}: stopped")
     spread = (max(skews) - min(skews)) * 1e3 if skews else float("nan")
     if problems:
-        print("puppet show: FAILED: " + "; ".join(problems), file=sys.stderr, flush=True)
+        say("puppet show: FAILED: " + "; ".join(problems), True)
         return 1
-    print(f"puppet show: OK ({len(cues)} rigs, start skew spread {spread:.2f} ms)", file=out, flush=True)
+    say(f"puppet show: OK ({len(cues)} rigs, start skew spread {spread:.2f} ms)", False)
     return 0
 
 
@@ -237,9 +239,8 @@ def stop_all(remotes: dict[str, Remote]) -> list[str]:
     return [n for n, (_, e) in zip(names, res) if e is not None]
 
 
-def stop_show(show: Show, endpoints: list[str], out: Any = None) -> int:
+def stop_show(show: Show, endpoints: list[str], say: Say) -> int:
     """``puppet show --stop``: stop every daemon of ``show``; status 1 if one could not be reached."""
-    out = out or sys.stdout
     session = wire.open_session((), endpoints or [wire.DEFAULT_ENDPOINT])
     try:
         remotes = {c.daemon: Remote(session, c.daemon) for c in show.cues}
@@ -248,7 +249,7 @@ def stop_show(show: Show, endpoints: list[str], out: Any = None) -> int:
     finally:
         session.close()
     if missed:
-        print(f"puppet show --stop: FAILED: not reached: {', '.join(missed)}", file=sys.stderr)
+        say(f"puppet show --stop: FAILED: not reached: {', '.join(missed)}", True)
         return 1
-    print(f"puppet show --stop: OK (stop sent to {', '.join(remotes)})", file=out)
+    say(f"puppet show --stop: OK (stop sent to {', '.join(remotes)})", False)
     return 0
