@@ -586,7 +586,7 @@ class RigDaemon:
         return {"run": rid, "duration": timeline.duration, "rate": timeline.rate, "wall": time.time()}
 
     def _play_now(self, run: Run, read_back: bool, arm_timeout: float) -> None:
-        """Hold at the first frame until the run's start instant (busy-waiting its last 20 ms on the wall
+        """Hold at the first frame until the run's start instant (busy-waiting its last 2 ms on the wall
         clock), then stream the prepared script; the result says when its first frame went out."""
         live = self.live
         self._mode = "armed"
@@ -607,10 +607,10 @@ class RigDaemon:
                 why = "stopped before its start" if run.stop.is_set() else f"not started within {arm_timeout:g} s"
                 run.result = {"played": False, "why": why, "problems": live.problems()}
                 return
-            while time.time() < run.at - 0.02:
-                time.sleep(0.001)
-            while time.time() < run.at:           # the last 20 ms busy: a loaded host oversleeps a sleep
-                pass
+            while time.time() < run.at - 0.002:
+                time.sleep(0.0005)
+            while time.time() < run.at:           # the last 2 ms busy (longer spins starve the other daemons
+                pass                              # of a small host: measured worse skew at 20 ms)
             self._mode = "run"
             player, dofs, cols, duration = run.player
             done = [False]
