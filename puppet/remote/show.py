@@ -99,6 +99,12 @@ def clock_offset(remote: Remote) -> tuple[float, float]:
     return best
 
 
+def correction(offset: float, rtt: float) -> float:
+    """The clock correction applied to a daemon [s]: its estimated offset, or 0 when the offset is within the
+    estimate's own uncertainty (half the round trip): clocks that agree are not bent by a noisy estimate."""
+    return offset if abs(offset) > rtt / 2.0 else 0.0
+
+
 def _each(fn: Any, items: list[Any]) -> list[tuple[Any, BaseException | None]]:
     """``fn(item)`` for every item in parallel threads: [(result, error)] in order."""
     out: list[tuple[Any, BaseException | None]] = [(None, None)] * len(items)
@@ -157,8 +163,17 @@ def run_show(show: Show, endpoints: list[str], say: Say, lead: float = 0.5, find
 
 
 def _run(show: Show, session: Any, lead: float, find_timeout: float, say: Say) -> int:
+    remotes = find_daemons(session, [c.daemon for c in show.cues], find_timeout)
+    try:
+        return _play(show, remotes, lead, say)
+    except KeyboardInterrupt:
+        stop_all(remotes)
+        say("show interrupted: stop sent to every daemon", True)
+        return 130
+
+
+def _play(show: Show, remotes: dict[str, Remote], lead: float, say: Say) -> int:
     cues = show.cues
-    remotes = find_daemons(session, [c.daemon for c in cues], find_timeout)
     texts = {c.daemon: c.script.read_text(encoding="utf-8") for c in cues}
     runs = {c.daemon: f"{show.name}-{int(time.time() * 1000)}" for c in cues}
 
@@ -186,17 +201,12 @@ def _run(show: Show, session: Any, lead: float, find_timeout: float, say: Say) -
         return 1
     start = time.time() + lead
     for c in cues:
-        remotes[c.daemon].ask("start", run=runs[c.daemon], at=start + offsets[c.daemon][0] + c.at)
+        remotes[c.daemon].ask("start", run=runs[c.daemon], at=start + correction(*offsets[c.daemon]) + c.at)
     say(f"show {show.name!r} starts at {time.strftime('%H:%M:%S', time.localtime(start))}"
           f".{int(start * 1000) % 1000:03d} (in {lead:g} s)", False)
     longest = max(float(r["duration"]) + c.at for c, (r, _) in zip(cues, prepared))
-    try:
-        results = _each(lambda c: remotes[c.daemon].ask("result", timeout=longest + lead + 60.0,
-                                                        run=runs[c.daemon], wait=longest + lead + 30.0), cues)
-    except KeyboardInterrupt:
-        stop_all(remotes)
-        say("show interrupted: stop sent to every daemon", True)
-        return 130
+    results = _each(lambda c: remotes[c.daemon].ask("result", timeout=longest + lead + 60.0,
+                                                    run=runs[c.daemon], wait=longest + lead + 30.0), cues)
     return report(show, cues, results, say)
 
 

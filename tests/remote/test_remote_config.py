@@ -113,3 +113,9 @@ def test_errors_cross_the_wire_as_their_own_class_and_message(exc):
 def test_a_foreign_error_comes_back_as_a_remote_error():
     back = wire.error_from_wire(wire.error_to_wire(ZeroDivisionError("x")), "d")
     assert isinstance(back, RemoteError) and isinstance(back, PuppetError) and "ZeroDivisionError: x" in str(back)
+
+
+def test_the_clock_correction_ignores_offsets_within_their_uncertainty():
+    from puppet.remote.show import correction
+    assert correction(0.004, 0.010) == 0.0           # within half the round trip: clocks agree
+    assert correction(-0.030, 0.010) == -0.030       # beyond it: corrected

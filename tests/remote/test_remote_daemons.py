@@ -259,31 +259,42 @@ def test_the_deadman_ramps_to_the_configured_safe_pose_never_extrapolating(fs, s
                       and r.get("values") for s, v in r["values"].items()], rig)
 
 
-def test_one_stop_halts_every_daemon_of_a_show(daemon_proc, tmp_path):
+@pytest.mark.parametrize("how", ["--stop", "ctrl-c"])
+def test_one_stop_halts_every_daemon_of_a_show(daemon_proc, tmp_path, how):
     procs = [daemon_proc(HEAD, n) for n in ("sa", "sb")]
-    show = _show_file(tmp_path, [("sa", "look_around.yaml", 0), ("sb", "look_around.yaml", 0)],
-                      [p.endpoint for p in procs])
+    long = tmp_path / "long.yaml"                 # 20 s: far longer than the test lets it play
+    long.write_text("name: long\nrate: 50\ntracks:\n  - name: a\n    steps:\n"
+                    "      - {joints: {neck.pan: 20}, duration: 1.0}\n"
+                    "      - {joints: {neck.pan: -20}, duration: 19.0}\n")
+    show = _show_file(tmp_path, [("sa", long, 0), ("sb", long, 0)], [p.endpoint for p in procs])
     player = subprocess.Popen([sys.executable, "-m", "puppet", "show", str(show)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, cwd=REPO)
     try:
         while "starts at" not in player.stdout.readline():
             assert player.poll() is None, player.stderr.read()
         time.sleep(1.0)
-        res = subprocess.run([sys.executable, "-m", "puppet", "show", str(show), "--stop"], capture_output=True,
-                             text=True, timeout=60, cwd=REPO)
-        assert res.returncode == 0 and "stop sent to sa, sb" in res.stdout, res.stdout + res.stderr
+        if how == "--stop":
+            res = subprocess.run([sys.executable, "-m", "puppet", "show", str(show), "--stop"], capture_output=True,
+                                 text=True, timeout=60, cwd=REPO)
+            assert res.returncode == 0 and "stop sent to sa, sb" in res.stdout, res.stdout + res.stderr
+        else:
+            player.send_signal(signal.SIGINT)
         out, err = player.communicate(timeout=60)
     finally:
         if player.poll() is None:
             player.kill()
-    assert player.returncode == 1
-    assert "sa: stopped" in err and "sb: stopped" in err
-    played = [int(n) for n in re.findall(r"s[ab]: look_around\.yaml at \+0 s: (\d+) frames", out)]
-    assert len(played) == 2 and all(n < 150 for n in played), out   # stopped ~1 s in: the whole script is 300
+    if how == "--stop":
+        assert player.returncode == 1
+        assert "sa: stopped" in err and "sb: stopped" in err
+        played = [int(n) for n in re.findall(r"s[ab]: long\.yaml at \+0 s: (\d+) frames", out)]
+        assert len(played) == 2 and all(n < 600 for n in played), out   # the whole script is 1000 frames
+    else:
+        assert player.returncode == 130 and "stop sent to every daemon" in err, err
     time.sleep(0.5)
     rig = puppet.load_rig(HEAD)
     for p in procs:
         goals = p.goals()
         values, writes = held_in_last(goals, 0.3)
         assert all(len(v) == 1 for v in values.values()), values    # holding where the stop found it
+        assert values[1] != {limits_from_rig(rig)["neck.pan"].to_ticks(math.radians(-20))}   # not at the end
         check_invariants(goals, rig)
