@@ -41,7 +41,7 @@ STATUS_PERIOD = 1.0
 INLINE_OPS = {"status", "read", "write", "read_positions", "command", "hardware_errors", "recover", "rate_limit",
               "problems", "hello"}
 #: operations that are motions of their own: they end an open-ended stream (the idle hold, a client stream)
-EXCLUSIVE_OPS = {"move_to", "torque", "release", "stream", "prepare"}
+EXCLUSIVE_OPS = {"move_to", "torque", "release", "stream", "prepare", "run"}
 #: operations answered at once in the query's thread
 DIRECT_OPS = {"estop", "stream_end", "start", "stop", "result", "ping", "check_script"}
 
@@ -198,7 +198,7 @@ class RigDaemon:
             if op in DIRECT_OPS:
                 result = self._direct(op, args)
             elif op in INLINE_OPS or op in EXCLUSIVE_OPS:
-                if op == "prepare":               # compile here: the worker keeps the frames going meanwhile
+                if op in ("prepare", "run"):      # compile here: the worker keeps the frames going meanwhile
                     args["_timeline"] = self._timeline(args)
                 job = Job(op, args)
                 if isinstance(msg.get("timeout"), (int, float)):
@@ -523,6 +523,8 @@ class RigDaemon:
             return wire.stats_to_wire(stats)
         if op == "prepare":
             return self._prepare(a)
+        if op == "run":                        # prepare, then start as soon as the lead-in is done
+            return self._prepare({**a, "at": None, "start_now": True})
         if op == "_play":
             self._play_now(a["run"], a["read_back"], a["arm_timeout"])
             return None
@@ -575,8 +577,8 @@ class RigDaemon:
         run.player = (player, dofs, cols, timeline.duration)
         self._mode = "prepare"
         live.move_to({d: float(first.q[c]) for d, c in zip(dofs, cols)}, 0.0)
-        if a.get("at") is not None:
-            run.at = float(a["at"])
+        if a.get("at") is not None or a.get("start_now"):
+            run.at = float(a["at"]) if a.get("at") is not None else time.time()
             run.started.set()
         self._run = run
         play = Job("_play", {"run": run, "read_back": bool(a.get("read_back", True)),

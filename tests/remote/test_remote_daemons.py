@@ -298,3 +298,23 @@ def test_one_stop_halts_every_daemon_of_a_show(daemon_proc, tmp_path, how):
         assert all(len(v) == 1 for v in values.values()), values    # holding where the stop found it
         assert values[1] != {limits_from_rig(rig)["neck.pan"].to_ticks(math.radians(-20))}   # not at the end
         check_invariants(goals, rig)
+
+
+def test_a_daemon_runs_a_script_it_is_sent_and_reports_it(fs, served):
+    from puppet.errors import ScriptError
+    from puppet.remote.client import Remote
+    rig = puppet.load_rig(HEAD)
+    daemon, ep = served(rig)
+    script = REPO / "configs" / "scripts" / "nod.yaml"
+    with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live:
+        remote = Remote(live.session, daemon.name)
+        started = remote.ask("run", timeout=60, script=script.read_text(), file=str(script), run="r1")
+        assert started["run"] == "r1" and started["duration"] > 4
+        result = remote.ask("result", timeout=60, run="r1", wait=50)
+        assert result["played"] and not result["stopped"] and result["problems"] == []
+        assert result["frames"] == round(started["duration"] * started["rate"]) + 1
+        with pytest.raises(ScriptError, match=r"bad\.yaml:2: tracks: expected a list"):
+            remote.ask("run", timeout=60, script="name: x\ntracks: 3\n", file="bad.yaml")
+    sim = daemon.live.simulator["head"]
+    check_invariants([(r["t"], int(s), v) for r in sim.log_records if r.get("register") == "goal_position"
+                      and r.get("values") for s, v in r["values"].items()], rig)
