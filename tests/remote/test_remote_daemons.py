@@ -318,3 +318,23 @@ def test_a_daemon_runs_a_script_it_is_sent_and_reports_it(fs, served):
     sim = daemon.live.simulator["head"]
     check_invariants([(r["t"], int(s), v) for r in sim.log_records if r.get("register") == "goal_position"
                       and r.get("values") for s, v in r["values"].items()], rig)
+
+
+def test_effector_targets_are_solved_on_the_daemon_and_the_liveliness_token_announces_it(fs, served):
+    import numpy as np
+    rig = puppet.load_rig(RIGS / "so101_arm.yaml")
+    daemon, ep = served(rig, name="arm")
+    sk = rig.skeleton
+    goal_q = rig.pose("ready")
+    target = sk.frame(goal_q, "tool")[:3, 3]
+    with puppet.connect(rig, f"zenoh:arm@{ep}") as live:
+        alive = [str(r.ok.key_expr) for r in live.session.liveliness().get("puppet/*/alive", timeout=2.0) if r.ok]
+        assert alive == ["puppet/arm/alive"]
+        for _ in range(150):                       # 3 s of an effector target, joints solved by the daemon's IK
+            live.publish_target(effectors={"tool": target})
+            time.sleep(0.02)
+        goals = daemon.live.safety.last_goals()
+    q = rig.rest().copy()
+    for d, v in goals.items():
+        q[sk.index(d)] = v
+    assert np.linalg.norm(sk.frame(q, "tool")[:3, 3] - target) < 2e-3      # the tool is where it was asked
