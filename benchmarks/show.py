@@ -44,7 +44,8 @@ def serve(name: str, tmp: Path) -> tuple[subprocess.Popen, str]:
     ep = f"tcp/127.0.0.1:{free_port()}"
     out = tmp / f"{name}.out"
     with open(out, "w") as fh:
-        p = subprocess.Popen([sys.executable, "-m", "puppet", "serve", str(RIG), "--name", name, "--listen", ep],
+        p = subprocess.Popen([sys.executable, "-m", "puppet", "serve", str(RIG), "--name", name, "--listen", ep,
+                              "--rate", "100"],
                              stdout=fh, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.monotonic() + 60
     while "serving rig" not in out.read_text():

@@ -67,7 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "a LAN needs an explicit address here)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT", help="Zenoh endpoint to connect to (repeatable)")
     p.add_argument("--zenoh-config", help="a Zenoh JSON5 config file (TLS, user/password: docs/remote.md)")
-    p.add_argument("--rate", type=float, default=100.0, help="frame rate of the hold and of state messages [Hz]")
+    p.add_argument("--rate", type=float, default=50.0,
+                   help="frame rate of the idle hold and its state messages [Hz] (streams and scripts: their own)")
     p.add_argument("--scripts", help="folder of scripts a client may run by path")
     p.add_argument("--timing", choices=["instant", "realistic"], default="instant",
                    help="simulator timing (simulated buses only)")

@@ -44,7 +44,7 @@ def test_network_key_is_validated_naming_the_file_and_key(tmp_path, extra, messa
 def test_show_file_loads_and_bad_ones_are_refused(tmp_path):
     show = load_show(REPO / "configs" / "shows" / "trio.yaml")
     assert [(c.daemon, c.script.name, c.at) for c in show.cues] == [
-        ("alice", "nod.yaml", 0.0), ("bob", "look_around.yaml", 0.5), ("carol", "breathing.yaml", 0.0)]
+        ("alice", "nod.yaml", 0.0), ("bob", "look_around.yaml", 0.5), ("carol", "nod.yaml", 1.0)]
     assert show.connect == ["tcp/127.0.0.1:7447", "tcp/127.0.0.1:7448", "tcp/127.0.0.1:7449"]
     cases = {
         "rigs: {}\n": "rigs: a show needs at least one rig",
