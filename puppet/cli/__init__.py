@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "puppet.cli.puppeteering_commands",  # follow, mocap, live
     "puppet.cli.bringup_commands",  # find-port, setup, servo
     "puppet.cli.studio_command",    # studio
+    "puppet.cli.remote_commands",   # serve, show
 ]
 
 

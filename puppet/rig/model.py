@@ -93,6 +93,20 @@ class SafetySpec:
     outside_limits_at_start: str = "ramp"
 
 
+@dataclass
+class NetworkSpec:
+    """How a rig daemon (``puppet serve``) treats its network, SI units.
+
+    Attributes:
+        timeout: deadman time [s]: streamed targets older than this are dropped and the rig holds.
+        on_timeout: ``hold`` (keep the goals where they are) or the name of a pose to ramp to (through the
+            safety layer, at the slew limits).
+    """
+
+    timeout: float = 0.25
+    on_timeout: str = "hold"
+
+
 @dataclass(frozen=True)
 class Rig:
     """A loaded, validated rig.
@@ -107,6 +121,7 @@ class Rig:
         rest_pose: the pose IK's null space pulls toward (name), or ``None`` for neutral.
         safety: motion limits and start/exit behaviour.
         guiding: the ``guiding:`` section (gaze chain, blink, jaw; ``puppet.guiding.rigspec``) or None.
+        network: the deadman of a rig daemon (``network:`` in the rig file).
     """
 
     name: str
@@ -118,6 +133,7 @@ class Rig:
     rest_pose: str | None
     safety: SafetySpec
     guiding: Any = None          # the guiding: section (puppet.guiding.rigspec.GuidingSpec) or None
+    network: NetworkSpec = field(default_factory=NetworkSpec)
 
     def pose(self, name: str) -> np.ndarray:
         """The named pose as a full state vector q (order ``skeleton.dof_names``) [rad or m]."""
