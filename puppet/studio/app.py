@@ -26,7 +26,7 @@ from puppet.studio.gate import TokenGate
 from puppet.studio.scene import RigScene
 
 #: scene redraws per second (present positions arrive at the control rate)
-VIEW_RATE = 30.0
+VIEW_RATE = 32.0          # [Hz] a margin over the 30 Hz a live view needs
 #: panel refreshes per second (status table, script time, slider echo)
 PANEL_RATE = 5.0
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -355,8 +355,11 @@ class Studio:
     def _publish(self) -> None:
         period = 1.0 / self.view_rate
         next_panel = 0.0
+        due = time.monotonic()
         while not self._stop.is_set():
             t0 = time.monotonic()
+            # absolute deadlines, so the view keeps view_rate on average; after a stall it restarts from now
+            due = due + period if t0 - due < period else t0 + period
             snap = self.control.snapshot()
             try:
                 self._draw(snap)
@@ -365,7 +368,7 @@ class Studio:
                     self._refresh_panels(snap)
             except Exception as exc:  # noqa: BLE001 - a dropped tab must not stop the view of the others
                 self.messages.append(f"view: {exc}")
-            self._stop.wait(max(0.0, period - (time.monotonic() - t0)))
+            self._stop.wait(max(0.0, due - time.monotonic()))
 
     def _draw(self, snap: Snapshot) -> None:
         if self.scene is None or not snap.present:
