@@ -67,6 +67,47 @@ class Remote:
                           "running, and is this client connected to it (--connect / $PUPPET_ZENOH_CONNECT)?")
 
 
+class RemoteSafety:
+    """The daemon's safety layer as seen from a client (``RemoteLiveRig.safety``): each read is one query, so
+    it is as fresh as the daemon's last frame. Reads only: the safety layer stays on the daemon."""
+
+    def __init__(self, remote: Remote) -> None:
+        self._remote = remote
+
+    def _state(self) -> dict[str, Any]:
+        return dict(self._remote.ask("safety"))
+
+    @property
+    def engaged(self) -> bool:
+        """The e-stop is latched on the daemon."""
+        return bool(self._state()["engaged"])
+
+    @property
+    def ramping(self) -> bool:
+        """The daemon's start-up / re-arm ramp is still running."""
+        return bool(self._state()["ramping"])
+
+    def last_goals(self) -> dict[str, float]:
+        """DoF -> the last goal the daemon sent [rad or m]."""
+        return {str(d): float(v) for d, v in self._state()["goals"].items()}
+
+
+class RemoteFaults(SessionFaults):
+    """``SessionFaults`` whose ``alarms`` are the daemon's (DoF -> the last hardware alarm text)."""
+
+    def __init__(self, remote: Remote) -> None:
+        super().__init__()
+        self._remote = remote
+
+    @property  # type: ignore[override]
+    def alarms(self) -> dict[str, str]:
+        return {str(d): str(v) for d, v in self._remote.ask("safety")["alarms"].items()}
+
+    @alarms.setter
+    def alarms(self, value: dict[str, str]) -> None:     # SessionFaults' own initialiser sets it
+        pass
+
+
 class RemoteLiveRig:
     """A ``LiveRig`` served by a daemon (make one with ``puppet.connect(rig, "zenoh:NAME")``)."""
 
@@ -79,7 +120,8 @@ class RemoteLiveRig:
         self.buses: dict[str, Any] = {}
         self.virtual = False
         self.limits = limits_from_rig(rig)
-        self.faults = SessionFaults()
+        self.faults = RemoteFaults(self.remote)
+        self.safety = RemoteSafety(self.remote)
         self.errors: dict[str, str] = {}
         self.last_positions: dict[str, float] = {}
         self._own = own_session

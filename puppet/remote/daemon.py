@@ -43,7 +43,7 @@ INLINE_OPS = {"status", "read", "write", "read_positions", "command", "hardware_
 #: operations that are motions of their own: they end an open-ended stream (the idle hold, a client stream)
 EXCLUSIVE_OPS = {"move_to", "torque", "release", "stream", "prepare", "run"}
 #: operations answered at once in the query's thread
-DIRECT_OPS = {"estop", "stream_end", "start", "stop", "result", "ping", "check_script"}
+DIRECT_OPS = {"estop", "stream_end", "start", "stop", "result", "ping", "check_script", "safety"}
 
 
 @dataclass
@@ -227,6 +227,10 @@ class RigDaemon:
     def _direct(self, op: str, args: dict[str, Any]) -> Any:
         if op == "ping":
             return {"name": self.name, "wall": time.time(), "mode": self._mode}
+        if op == "safety":                     # the safety layer's state (reads only): e-stop, ramp, last goals
+            safety = self.live.safety
+            return {"engaged": safety.engaged, "ramping": safety.ramping, "goals": safety.last_goals(),
+                    "alarms": dict(self.live.faults.alarms)}
         if op == "check_script":
             timeline = self._timeline(args)
             return {"name": timeline.name, "duration": timeline.duration, "rate": timeline.rate}
