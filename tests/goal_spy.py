@@ -1,5 +1,6 @@
-"""The goal spy shared by the audit and field-safety tests (``tests/`` is on ``sys.path`` through its
-conftest): every goal write that reaches a simulated bus, with where the servo was at that instant."""
+"""The goal spy shared by the audit, field-safety, studio and remote tests (``tests/`` is on ``sys.path``
+through its conftest): every goal write that reaches a simulated bus, with where the servo was at that
+instant, and the goal writes in a simulator's traffic log."""
 from __future__ import annotations
 
 
@@ -18,3 +19,15 @@ def spy_goals(live):
             return _orig(register, values)
         bus.sync_write = spy
     return seen
+
+
+def goal_writes(sim, since: int = 0) -> list[tuple[float, int, int]]:
+    """(t, servo id, tick) of every Goal Position value the simulated bus ``sim`` received after record
+    ``since`` of its traffic log (the ground truth of what reached a servo)."""
+    out = []
+    for r in sim.log_records[since:]:
+        if r.get("register") == "goal_position" and r.get("values"):
+            for sid, v in r["values"].items():
+                if isinstance(v, int):
+                    out.append((r["t"], int(sid), v))
+    return out

@@ -222,6 +222,14 @@ class RigDaemon:
             query.reply(query.key_expr, wire.encode(reply))
         except Exception as exc:  # noqa: BLE001 - the caller may have given up
             log.warning("daemon %s: reply not sent: %s", self.name, exc)
+        finally:
+            # finalise the query now: a query is otherwise finalised when the object is freed, and an error
+            # re-raised here ties it into a reference cycle (exception -> traceback -> this frame) that only
+            # the cyclic garbage collector frees — the caller then waits out its whole timeout
+            try:
+                query.drop()
+            except Exception:  # noqa: BLE001 - already finalised
+                pass
 
     # ------------------------------------------------------------------ direct operations
     def _direct(self, op: str, args: dict[str, Any]) -> Any:

@@ -1,16 +1,7 @@
 """Helpers of the audit tests (imported by name)."""
 from __future__ import annotations
 
-
-def goal_writes(sim, since: int = 0):
-    """(t, id, value) of every Goal Position value the simulator received after record ``since``."""
-    out = []
-    for r in sim.log_records[since:]:
-        if r.get("register") == "goal_position" and r.get("values"):
-            for sid, v in r["values"].items():
-                if isinstance(v, int):
-                    out.append((r["t"], int(sid), v))
-    return out
+from goal_spy import goal_writes  # noqa: F401 - re-exported for this folder's tests
 
 
 def writes_of(sim, register: str, since: int = 0):

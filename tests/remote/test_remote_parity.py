@@ -12,6 +12,8 @@ import puppet
 from puppet.errors import ConfigError, EmergencyStop, SafetyError, UnknownNameError
 from puppet.safety import MAX_STEP, limits_from_rig
 
+from goal_spy import goal_writes
+
 pytestmark = pytest.mark.timeout(90)
 
 
@@ -33,12 +35,6 @@ def drive(request, served):
     yield make
     for live in lives:
         live.close()
-
-
-def _goals(sim):
-    return [(r["t"], int(sid), v) for r in sim.log_records
-            if r.get("register") == "goal_position" and r.get("values")
-            for sid, v in r["values"].items() if isinstance(v, int)]
 
 
 def test_move_to_reaches_the_pose_and_the_servos_follow(fs, arm3, drive):
@@ -136,7 +132,7 @@ def test_hostile_targets_never_leave_the_limits_or_outrun_the_slew_limit(fs, arm
         live.command({"shoulder": -1e3})
     by_id = {s.id: d for d, s in arm3.servos.items()}
     last = {}
-    for t, sid, v in _goals(sims["main"]):
+    for t, sid, v in goal_writes(sims["main"]):
         lim = limits[by_id[sid]]
         assert lim.tick_lo <= v <= lim.tick_hi
         if sid in last:
@@ -144,3 +140,25 @@ def test_hostile_targets_never_leave_the_limits_or_outrun_the_slew_limit(fs, arm
             bound = lim.max_velocity * min(t - t0, MAX_STEP) * abs(lim.mapping.scale) + 1.0 + 1e-6
             assert abs(v - v0) <= bound or abs(v - v0) <= 1, (sid, t0, v0, t, v)
         last[sid] = (t, v)
+
+
+def test_an_error_reply_comes_back_at_once_even_without_the_garbage_collector(fs, arm3, served):
+    """The daemon finalises every query when it has replied: a query re-raised as an error sat in a
+    reference cycle until the cyclic GC ran, and the caller waited out its whole 10 s query timeout."""
+    import gc
+    import time
+
+    daemon, ep = served(arm3)
+    live = puppet.connect(arm3, f"zenoh:{daemon.name}@{ep}")
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        with live:
+            for _ in range(3):
+                t0 = time.monotonic()
+                with pytest.raises(UnknownNameError):
+                    live.command({"wirst": 0.1})
+                assert time.monotonic() - t0 < 5.0          # answered, not timed out (the timeout is 10 s)
+    finally:
+        if was:
+            gc.enable()

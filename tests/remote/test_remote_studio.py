@@ -11,6 +11,7 @@ import puppet
 from puppet.rig.loader import load_rig
 from puppet.studio.control import ControlLoop
 
+from goal_spy import goal_writes
 from remote_helpers import REPO
 
 pytestmark = pytest.mark.timeout(120)
@@ -38,8 +39,7 @@ def test_the_studio_drives_a_remote_rig_through_the_daemon(served, tmp_path):
         loop.set_targets({"j2": math.radians(20)}, from_slider=True)
 
         def goals():
-            return [(r["t"], v) for r in sim.log_records[since:] if r.get("register") == "goal_position"
-                    and r.get("values") for sid, v in r["values"].items() if int(sid) == 2 and isinstance(v, int)]
+            return [(t, v) for t, sid, v in goal_writes(sim, since) if sid == 2]
         _wait(lambda: any(v == tick for _, v in goals()), "the 20 deg goal on the daemon's bus")
         writes = goals()
         assert writes[-1][0] - writes[0][0] >= 0.2           # slew-limited by the daemon (90 deg/s), no jump

@@ -5,21 +5,13 @@ import time
 from pathlib import Path
 
 import pytest
+from goal_spy import goal_writes  # noqa: F401 - re-exported for this folder's tests
 
 ROOT = Path(__file__).resolve().parents[2]
 RIGS = ROOT / "configs" / "rigs"
 SCRIPTS = ROOT / "configs" / "scripts"
 
 
-def goal_writes(sim, since: int = 0) -> list[tuple[float, int, int]]:
-    """(t, servo id, tick) of every Goal Position the simulated bus received after record ``since``."""
-    out = []
-    for r in sim.log_records[since:]:
-        if r.get("register") == "goal_position" and r.get("values"):
-            for sid, v in r["values"].items():
-                if isinstance(v, int):
-                    out.append((r["t"], int(sid), v))
-    return out
 
 
 def wait_until(cond, timeout: float = 10.0, every: float = 0.02, what: str = "condition"):
