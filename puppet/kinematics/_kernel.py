@@ -8,8 +8,10 @@ Data layout (built by ``ik._Static.kernel_data``): the chain's links in topologi
 constant transforms ``P``, kind 0 fixed / 1 rotation about local z / 2 translation along local z, and for
 DoF links the chain DoF ``lk`` with the mimic gain ``lmult`` and offset ``loff``); the Jacobian runs over
 the DoF links ``dl`` (solved column ``dl_col`` or -1 when locked, gain, rotation flag, which targets each
-one moves ``lmask``). Residual rows: per target x, y, z of ``w (p* - p)``, then per pose target
-``w_o log(R* R^T)``. Units: metres and radians.
+one moves ``lmask``). Residual rows: per target x, y, z of ``w (p* - p)`` -- or, for an aim target
+(``akind`` 1: at the point ``p*``, 2: along the direction ``p*``; local unit axis ``aax``), of
+``w (u_hat - a_w)`` (see ``puppet.kinematics.aim``) --, then per pose target ``w_o log(R* R^T)``. The
+orientation errors are the pose targets', then the aim targets' angles. Units: metres and radians.
 """
 from __future__ import annotations
 
@@ -101,12 +103,53 @@ def log3(m00, m01, m02, m10, m11, m12, m20, m21, m22):  # pragma: no cover - com
 
 
 @njit(cache=True)
-def residual(W, fidx, pfi, gp, gR, wp, wo, e, perr, oerr):  # pragma: no cover - compiled
-    """Weighted residual into e (m,), errors into perr (t,) [m] / oerr (tp,) [rad]; returns |e|^2."""
+def aim_dir(W, f, kind, ax, gp, i):  # pragma: no cover - compiled
+    """(a_w, u_hat, J_p scale) of aim target i on link f: the aimed world axis, the unit direction to the
+    point (or the direction) and 1 / distance (0 for a direction, or an undefined point: u_hat = -a_w)."""
+    a0 = W[f, 0, 0] * ax[i, 0] + W[f, 0, 1] * ax[i, 1] + W[f, 0, 2] * ax[i, 2]
+    a1 = W[f, 1, 0] * ax[i, 0] + W[f, 1, 1] * ax[i, 1] + W[f, 1, 2] * ax[i, 2]
+    a2 = W[f, 2, 0] * ax[i, 0] + W[f, 2, 1] * ax[i, 1] + W[f, 2, 2] * ax[i, 2]
+    if kind == 1:
+        u0 = gp[i, 0] - W[f, 0, 3]
+        u1 = gp[i, 1] - W[f, 1, 3]
+        u2 = gp[i, 2] - W[f, 2, 3]
+    else:
+        u0 = gp[i, 0]
+        u1 = gp[i, 1]
+        u2 = gp[i, 2]
+    n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    if n < 1e-12:
+        return a0, a1, a2, -a0, -a1, -a2, 0.0
+    inv = 1.0 / n if kind == 1 else 0.0
+    return a0, a1, a2, u0 / n, u1 / n, u2 / n, inv
+
+
+@njit(cache=True)
+def residual(W, fidx, pfi, akind, aax, gp, gR, wp, wo, e, perr, oerr):  # pragma: no cover - compiled
+    """Weighted residual into e (m,), errors into perr (t,) [m] / oerr (tp + ta,) [rad]; returns |e|^2."""
     t = fidx.shape[0]
+    tp = pfi.shape[0]
     cost = 0.0
+    na = 0
     for i in range(t):
         f = fidx[i]
+        if akind[i] > 0:
+            a0, a1, a2, u0, u1, u2, _ = aim_dir(W, f, akind[i], aax, gp, i)
+            d0 = u0 - a0
+            d1 = u1 - a1
+            d2 = u2 - a2
+            c0 = a1 * u2 - a2 * u1
+            c1 = a2 * u0 - a0 * u2
+            c2 = a0 * u1 - a1 * u0
+            oerr[tp + na] = math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), a0 * u0 + a1 * u1 + a2 * u2)
+            na += 1
+            perr[i] = 0.0
+            w = wp[i]
+            e[3 * i] = w * d0
+            e[3 * i + 1] = w * d1
+            e[3 * i + 2] = w * d2
+            cost += w * w * (d0 * d0 + d1 * d1 + d2 * d2)
+            continue
         dx = gp[i, 0] - W[f, 0, 3]
         dy = gp[i, 1] - W[f, 1, 3]
         dz = gp[i, 2] - W[f, 2, 3]
@@ -136,8 +179,9 @@ def residual(W, fidx, pfi, gp, gR, wp, wo, e, perr, oerr):  # pragma: no cover -
 
 
 @njit(cache=True)
-def jacobian(W, fidx, pslot, dl, dl_col, dl_mult, dl_rot, lmask, wp, wo, J):  # pragma: no cover - compiled
-    """Weighted Jacobian J (m, solved DoFs) of ``residual``'s rows (mimic gains summed per DoF)."""
+def jacobian(W, fidx, pslot, akind, aax, dl, dl_col, dl_mult, dl_rot, lmask, gp, wp, wo, J):  # pragma: no cover
+    """Weighted Jacobian J (m, solved DoFs) of ``residual``'s rows (mimic gains summed per DoF); aim rows:
+    ``w (omega_j x a_w + (I - u_hat u_hat^T) J_p,j / |c - p|)``."""
     t = fidx.shape[0]
     J[:, :] = 0.0
     for i in range(t):
@@ -146,6 +190,43 @@ def jacobian(W, fidx, pslot, dl, dl_col, dl_mult, dl_rot, lmask, wp, wo, J):  # 
         py = W[f, 1, 3]
         pz = W[f, 2, 3]
         s = pslot[i]
+        if akind[i] > 0:
+            a0, a1, a2, u0, u1, u2, inv = aim_dir(W, f, akind[i], aax, gp, i)
+            for j in range(dl.shape[0]):
+                col = dl_col[j]
+                if col < 0 or not lmask[i, j]:
+                    continue
+                li = dl[j]
+                zx = W[li, 0, 2]
+                zy = W[li, 1, 2]
+                zz = W[li, 2, 2]
+                w = wp[i] * dl_mult[j]
+                if dl_rot[j]:
+                    rx = px - W[li, 0, 3]
+                    ry = py - W[li, 1, 3]
+                    rz = pz - W[li, 2, 3]
+                    j0 = zy * rz - zz * ry
+                    j1 = zz * rx - zx * rz
+                    j2 = zx * ry - zy * rx
+                    g0 = zy * a2 - zz * a1
+                    g1 = zz * a0 - zx * a2
+                    g2 = zx * a1 - zy * a0
+                else:
+                    j0 = zx
+                    j1 = zy
+                    j2 = zz
+                    g0 = 0.0
+                    g1 = 0.0
+                    g2 = 0.0
+                if inv > 0.0:
+                    along = u0 * j0 + u1 * j1 + u2 * j2
+                    g0 += (j0 - u0 * along) * inv
+                    g1 += (j1 - u1 * along) * inv
+                    g2 += (j2 - u2 * along) * inv
+                J[3 * i, col] += w * g0
+                J[3 * i + 1, col] += w * g1
+                J[3 * i + 2, col] += w * g2
+            continue
         for j in range(dl.shape[0]):
             col = dl_col[j]
             if col < 0 or not lmask[i, j]:
@@ -215,7 +296,7 @@ def _ratio(perr, oerr, ptol, otol):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_mult, dl_rot, lmask,
+def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, dl, dl_col, dl_mult, dl_rot, lmask,
             cols, lo, hi, wrap, pinned, rest, gp, gR, wp, wo, full, q0, budget, ptol, otol, gain, null_far,
             max_step, damping, q_out, W_out, perr_out, oerr_out):  # pragma: no cover - compiled
     """One attempt from q0 (solved DoFs, inside the limits) for at most ``budget`` linearisations.
@@ -228,6 +309,10 @@ def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_
     t = fidx.shape[0]
     tp = pfi.shape[0]
     m = 3 * t + 3 * tp
+    to = tp
+    for i in range(t):
+        if akind[i] > 0:
+            to += 1
     L = parent.shape[0]
     q = q0.copy()
     qn = np.empty(ks)
@@ -240,9 +325,9 @@ def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_
     en = np.empty(m)
     perr = np.empty(t)
     pn = np.empty(t)
-    oerr = np.empty(tp)
-    on = np.empty(tp)
-    cost = residual(W, fidx, pfi, gp, gR, wp, wo, e, perr, oerr)
+    oerr = np.empty(to)
+    on = np.empty(to)
+    cost = residual(W, fidx, pfi, akind, aax, gp, gR, wp, wo, e, perr, oerr)
     ratio = _ratio(perr, oerr, ptol, otol)
     lam = -1.0
     redundant = ks > m // 2
@@ -275,7 +360,7 @@ def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_
         if it >= budget or ks == 0:
             break
         it += 1
-        jacobian(W, fidx, pslot, dl, dl_col, dl_mult, dl_rot, lmask, wp, wo, J)
+        jacobian(W, fidx, pslot, akind, aax, dl, dl_col, dl_mult, dl_rot, lmask, gp, wp, wo, J)
         # active set: DoFs on a limit whose descent direction points outwards leave the step
         nf = 0
         for c in range(ks):
@@ -406,7 +491,7 @@ def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_
             for c in range(ks):
                 full[cols[c]] = qn[c]
             fk(parent, P, lkind, lk, lmult, loff, full, Wn)
-            cn = residual(Wn, fidx, pfi, gp, gR, wp, wo, en, pn, on)
+            cn = residual(Wn, fidx, pfi, akind, aax, gp, gR, wp, wo, en, pn, on)
             if cn < cost:
                 q, qn = qn, q
                 W, Wn = Wn, W
@@ -437,7 +522,8 @@ def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_
 
 
 @njit(cache=True)
-def costs(parent, P, lkind, lk, lmult, loff, fidx, pfi, cols, gp, gR, wp, wo, full, Q):  # pragma: no cover
+def costs(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, cols, gp, gR, wp, wo, full,
+          Q):  # pragma: no cover
     """Squared weighted residual norms (B,) of the solved states Q (B, solved DoFs)."""
     L = parent.shape[0]
     t = fidx.shape[0]
@@ -445,18 +531,18 @@ def costs(parent, P, lkind, lk, lmult, loff, fidx, pfi, cols, gp, gR, wp, wo, fu
     W = np.empty((L, 4, 4))
     e = np.empty(3 * t + 3 * tp)
     perr = np.empty(t)
-    oerr = np.empty(tp)
+    oerr = np.empty(tp + t)
     out = np.empty(Q.shape[0])
     for b in range(Q.shape[0]):
         for c in range(cols.shape[0]):
             full[cols[c]] = Q[b, c]
         fk(parent, P, lkind, lk, lmult, loff, full, W)
-        out[b] = residual(W, fidx, pfi, gp, gR, wp, wo, e, perr, oerr)
+        out[b] = residual(W, fidx, pfi, akind, aax, gp, gR, wp, wo, e, perr, oerr)
     return out
 
 
 @njit(cache=True)
-def frames(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_mult, dl_rot, lmask,
+def frames(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, dl, dl_col, dl_mult, dl_rot, lmask,
            cols, lo, hi, wrap, pinned, rest, GP, GR, wp, wo, full, order, seeds, chained, stop, budget, ptol,
            otol, gain, null_far, max_step, damping, Q, perr, oerr, iters, conv):  # pragma: no cover
     """One attempt for each clip frame ``order[n]`` (targets GP (F, t, 3), GR (F, tp, 3, 3)), from
@@ -470,8 +556,8 @@ def frames(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_m
         i = order[n]
         if n > 0 and not chained:
             q[:] = seeds[n]
-        _, it, ok = attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, dl, dl_col, dl_mult, dl_rot,
-                            lmask, cols, lo, hi, wrap, pinned, rest, GP[i], GR[i], wp, wo, full, q, budget,
+        _, it, ok = attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, dl, dl_col, dl_mult,
+                            dl_rot, lmask, cols, lo, hi, wrap, pinned, rest, GP[i], GR[i], wp, wo, full, q, budget,
                             ptol, otol, gain, null_far, max_step, damping, Q[i], W, perr[i], oerr[i])
         iters[i] = it
         conv[i] = ok

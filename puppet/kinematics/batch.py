@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from puppet.errors import KinematicsError, UnknownNameError
+from puppet.kinematics.aim import Aim
 from puppet.kinematics.backend import kernel as _kernel_for
 from puppet.kinematics.chain import Chain, Frames, forward_batch
 from puppet.kinematics.ik import _NULL_FAR, _OPTION_NAMES, IKOptions, IKResult, _parse_targets, _Static, solve_ik
@@ -71,8 +72,26 @@ class BatchIKResult:
 
 
 # ------------------------------------------------------------------------------------------ problem
+def _refuse_aims(targets_per_frame: object) -> None:
+    """Aim targets are for ``solve_ik`` (one frame at a time): say so, naming the first one."""
+    if isinstance(targets_per_frame, Mapping):
+        items = [(n, v) for n, v in targets_per_frame.items()
+                 if isinstance(v, Aim) or (isinstance(v, Sequence) and not isinstance(v, (str, bytes))
+                                           and any(isinstance(x, Aim) for x in v))]
+    elif isinstance(targets_per_frame, Sequence) and not isinstance(targets_per_frame, (str, bytes)):
+        items = [(n, v) for f in targets_per_frame if isinstance(f, Mapping) for n, v in f.items()
+                 if isinstance(v, Aim)]
+    else:
+        return
+    if items:
+        raise KinematicsError(f"target {items[0][0]!r}: solve_ik_batch takes positions (frames, 3) and poses "
+                              "(frames, 4, 4) only, not aim targets (Aim); solve aim targets frame by frame "
+                              "with solve_ik")
+
+
 def _stack_targets(skeleton: Skeleton, targets_per_frame: object) -> tuple[list[str], dict[str, np.ndarray], int]:
     """Frame-major targets -> (names, name -> (F, 3) or (F, 4, 4) array, F); validated."""
+    _refuse_aims(targets_per_frame)
     if isinstance(targets_per_frame, Mapping):
         names = list(targets_per_frame)
         try:
@@ -434,7 +453,8 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
         skeleton: the kinematic model.
         targets_per_frame: either a list (one entry per frame) of ``{frame name: target}`` with the same
             names in every frame, or ``{frame name: array}`` with (frames, 3) world positions [m] or
-            (frames, 4, 4) world poses per target.
+            (frames, 4, 4) world poses per target. Aim targets (``Aim``) are refused: solve them frame by
+            frame with ``solve_ik``.
         q0: initial guess of frame 0 [rad or m] (default ``skeleton.rest``); locked DoFs and DoFs that
             move none of the targets keep its (clipped) value in every frame.
         **options: those of ``solve_ik`` (``IKOptions``); ``max_iterations``, ``restarts`` and ``seed``
@@ -446,7 +466,7 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
 
     Raises:
         KinematicsError / UnknownNameError: as ``solve_ik`` (bad targets, frames, options, locked names),
-            and frames whose targets differ in names or shapes.
+            and frames whose targets differ in names or shapes; aim targets.
     """
     if not isinstance(skeleton, Skeleton):
         raise KinematicsError(f"solve_ik_batch: expected a Skeleton, got {type(skeleton).__name__}")

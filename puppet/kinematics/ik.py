@@ -4,7 +4,9 @@
 
 Method (Levenberg-Marquardt flavoured damped least squares):
     1. Stack the weighted residuals of all targets: position ``w (p* - p)`` [m] and, for pose targets,
-       orientation ``w * orientation_weight * log(R* R^T)`` [rad, world frame]; the Jacobian rows alike.
+       orientation ``w * orientation_weight * log(R* R^T)`` [rad, world frame]; for aim targets
+       (``puppet.kinematics.aim.Aim``) ``w * orientation_weight * (u_hat - a_w)`` in place of the position
+       rows; the Jacobian rows alike.
     2. Active set: DoFs on a limit whose gradient points outwards (and DoFs with lower == upper) are
        taken out of the step; a rotation whose range spans a full turn wraps around instead.
     3. Step ``dq = V diag(s / (s^2 + (lambda s_max)^2)) U^T e`` from the SVD of the active Jacobian (no
@@ -31,13 +33,14 @@ import numpy as np
 import numpy.typing as npt
 
 from puppet.errors import KinematicsError, UnknownNameError
+from puppet.kinematics.aim import AIM_POINT, TARGET_KINDS, Aim, aim_rows
 from puppet.kinematics.backend import BACKENDS
 from puppet.kinematics.backend import kernel as _kernel_for
 from puppet.kinematics.chain import Chain, forward_batch
 from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import _log3, rotation_log_batch
 
-__all__ = ["solve_ik", "IKResult", "IKOptions", "TargetResidual"]
+__all__ = ["solve_ik", "IKResult", "IKOptions", "TargetResidual", "Aim"]
 
 
 @dataclass(frozen=True)
@@ -46,9 +49,9 @@ class IKOptions:
 
     Attributes:
         weights: target name -> weight (default 1.0 each); a higher weight wins when targets conflict.
-        orientation_weight: scale of orientation residuals against position residuals [m/rad].
+        orientation_weight: scale of orientation (pose and aim) residuals against position residuals [m/rad].
         position_tolerance: convergence threshold on every position error [m].
-        orientation_tolerance: convergence threshold on every orientation error [rad].
+        orientation_tolerance: convergence threshold on every orientation or aim error [rad].
         max_iterations: linearisations per attempt (the first attempt and each restart).
         restarts: how many random restarts may follow a stalled first attempt.
         damping: initial damping lambda, relative to the largest singular value of the weighted Jacobian
@@ -109,9 +112,10 @@ class TargetResidual:
     """How far one target is from its goal at the solution.
 
     Attributes:
-        kind: ``"position"`` or ``"pose"``.
-        position_error: distance [m] between the frame's origin and the target position.
-        orientation_error: geodesic angle [rad] to the target orientation (0.0 for position targets).
+        kind: ``"position"``, ``"pose"`` or ``"aim"``.
+        position_error: distance [m] between the frame's origin and the target position (0.0 for aim targets).
+        orientation_error: geodesic angle [rad] to the target orientation; for an aim target the angle
+            between the aimed axis and the direction to its point (or its direction); 0.0 for position targets.
         position: the frame's world position reached [m].
     """
 
@@ -129,7 +133,7 @@ class IKResult:
         q: the solution [rad or m] in ``dof_names`` order, always within the joint limits.
         converged: every target met its tolerances.
         position_error: max position error over the targets [m].
-        orientation_error: max orientation error over the pose targets [rad] (0.0 if there are none).
+        orientation_error: max orientation error over the pose and aim targets [rad] (0.0 if there are none).
         iterations: linearisations used, summed over all attempts.
         restarts: random restarts used.
         residuals: target name -> TargetResidual.
@@ -154,11 +158,13 @@ class IKResult:
 class _Problem:
     chain: Chain
     pose: tuple[bool, ...]           # (t,) pose target?
-    positions: np.ndarray            # (t, 3) target positions [m]
+    positions: np.ndarray            # (t, 3) target positions [m]; aim targets: their point [m] or direction
     rotations: np.ndarray            # (t_pose, 3, 3) target rotations of the pose targets
-    wp: tuple[float, ...]            # (t,) position weights
+    wp: tuple[float, ...]            # (t,) position weights (aim targets: weight * orientation_weight)
     wo: tuple[float, ...]            # (t_pose,) orientation weights (weight * orientation_weight)
-    key: tuple                       # (pose flags, weights): the solver cache key
+    key: tuple                       # (pose flags, weights, aim kinds and axes): the solver cache key
+    aim: tuple[int, ...] = ()        # (t,) 0, AIM_POINT or AIM_DIRECTION
+    axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (t_aim, 3) aimed local unit axes
 
 
 def _is_rigid(a: np.ndarray, tol: float = 1e-5) -> bool:
@@ -181,19 +187,27 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opt
     default weights reuse the cached structure; only the target values are checked and copied."""
     if opts.weights is None and type(targets) is dict:
         cache = skeleton.__dict__.setdefault("_ik_parse_cache", {})
-        kinds = []
+        kinds: list[tuple] = []
         for name, a in targets.items():
-            if type(a) is not np.ndarray or a.dtype != np.float64:
+            ta = type(a)
+            if ta is np.ndarray and a.dtype == np.float64:
+                kinds.append((name, a.shape))
+            elif ta is Aim:
+                kinds.append((name, a.kind, a.axis))
+            else:
                 break
-            kinds.append((name, a.shape))
         else:
             key = (tuple(kinds), opts.orientation_weight)
             hit = cache.get(key)
             if hit is not None:
-                chain, pose, wp, wo, pkey = hit
+                chain, pose, wp, wo, pkey, aimk, axes = hit
                 arrays = list(targets.values())
                 poss, rots = [], []
-                for (name, _), a in zip(kinds, arrays):
+                for kind, a in zip(kinds, arrays):
+                    name = kind[0]
+                    if len(kind) == 3:                  # an Aim (validated when it was made)
+                        poss.append(a.goal)
+                        continue
                     if not math.isfinite(float(a.sum())):
                         raise KinematicsError(f"target {name!r}: contains NaN or inf")
                     if a.shape == (4, 4):
@@ -204,21 +218,22 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opt
                         poss.append(a[:3, 3])
                     else:
                         poss.append(a)
-                return _Problem(chain, pose, np.array(poss), np.array(rots).reshape(len(rots), 3, 3), wp, wo, pkey)
+                return _Problem(chain, pose, np.array(poss, dtype=float), np.array(rots).reshape(len(rots), 3, 3),
+                                wp, wo, pkey, aimk, axes)
             pb = _parse_targets_full(skeleton, targets, opts)
             if len(cache) > 256:
                 cache.clear()
-            cache[key] = (pb.chain, pb.pose, pb.wp, pb.wo, pb.key)
+            cache[key] = (pb.chain, pb.pose, pb.wp, pb.wo, pb.key, pb.aim, pb.axes)
             return pb
     return _parse_targets_full(skeleton, targets, opts)
 
 
 def _parse_targets_full(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opts: IKOptions) -> _Problem:
     if not isinstance(targets, Mapping):
-        raise KinematicsError(f"targets: expected a mapping frame name -> 3-vector or 4x4, got "
+        raise KinematicsError(f"targets: expected a mapping frame name -> {TARGET_KINDS}, got "
                               f"{type(targets).__name__}")
     if not targets:
-        raise KinematicsError("targets: empty; give at least one frame name -> 3-vector or 4x4 "
+        raise KinematicsError(f"targets: empty; give at least one frame name -> {TARGET_KINDS} "
                               f"(frames: {', '.join(skeleton.frame_names)})")
     if opts.weights is not None and not isinstance(opts.weights, Mapping):
         raise KinematicsError(f"IK option weights: expected a mapping target name -> weight, got "
@@ -229,17 +244,26 @@ def _parse_targets_full(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike]
             raise UnknownNameError("weighted target", str(name), list(targets))
     names = list(targets)
     chain = skeleton.chain(names)  # raises UnknownNameError listing the frames
-    pose, rots, poss, wp, wo = [], [], [], [], []
+    pose, rots, poss, wp, wo, aim, axes = [], [], [], [], [], [], []
     for name in names:
-        try:
-            a = np.asarray(targets[name], dtype=float)
-        except (TypeError, ValueError):
-            raise KinematicsError(f"target {name!r}: not numeric: {targets[name]!r}") from None
-        if not np.isfinite(a).all():
-            raise KinematicsError(f"target {name!r}: contains NaN or inf")
+        value = targets[name]
         w = weights.get(name, 1.0)
         if not isinstance(w, (int, float)) or isinstance(w, bool) or not math.isfinite(w) or w <= 0:
             raise KinematicsError(f"weight of target {name!r}: expected a finite number > 0, got {w!r}")
+        if isinstance(value, Aim):
+            pose.append(False)
+            aim.append(value.kind)
+            axes.append(value.axis)
+            poss.append(np.array(value.goal))
+            wp.append(float(w) * opts.orientation_weight)
+            continue
+        aim.append(0)
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise KinematicsError(f"target {name!r}: not numeric: {value!r}; expected {TARGET_KINDS}") from None
+        if not np.isfinite(a).all():
+            raise KinematicsError(f"target {name!r}: contains NaN or inf")
         if a.shape == (3,):
             pose.append(False)
             poss.append(a)
@@ -252,12 +276,11 @@ def _parse_targets_full(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike]
             poss.append(a[:3, 3])
             wo.append(float(w) * opts.orientation_weight)
         else:
-            raise KinematicsError(f"target {name!r}: expected a 3-vector (position) or a 4x4 transform "
-                                  f"(pose), got shape {a.shape}")
+            raise KinematicsError(f"target {name!r}: expected {TARGET_KINDS}, got shape {a.shape}")
         wp.append(float(w))
-    pose_t, wp_t, wo_t = tuple(pose), tuple(wp), tuple(wo)
+    pose_t, wp_t, wo_t, aim_t, axes_t = tuple(pose), tuple(wp), tuple(wo), tuple(aim), tuple(axes)
     return _Problem(chain, pose_t, np.array(poss), np.array(rots).reshape(len(rots), 3, 3), wp_t, wo_t,
-                    (pose_t, wp_t, wo_t))
+                    (pose_t, wp_t, wo_t, aim_t, axes_t), aim_t, np.array(axes, dtype=float).reshape(len(axes), 3))
 
 
 class _Static:
@@ -301,11 +324,26 @@ class _Static:
         self.n_pose = int(pose.sum())
         self.t = len(ch.frame_index)
         self.m = 3 * self.t + 3 * self.n_pose
+        # aim targets: their 3 rows replace the position rows; their errors follow the pose ones in oerr
+        aimk = np.array(pb.aim or (0,) * self.t, dtype=np.int64)
+        aim = aimk > 0
+        self.aimk, self.aim = aimk, aim
+        self.n_aim = int(aim.sum())
+        self.n_orient = self.n_pose + self.n_aim
+        self.aim_idx = np.flatnonzero(aim)
+        self.aim_fi = ch.frame_index[aim]
+        self.aim_axes = np.asarray(pb.axes, dtype=float).reshape(self.n_aim, 3)
+        self.aim_pt = (aimk[aim] == AIM_POINT).astype(float)
+        self.any_aim_point = bool((aimk == AIM_POINT).any())
+        self.aim_w = wp[aim][:, None]                                                 # (ta, 1)
+        self.aim_mask_lin = link_mask[aim][:, None, :].astype(float)                  # (ta, 1, l)
+        self.aim_mask_ang = (link_mask[aim] & link_rot)[:, None, :].astype(float)     # (ta, 1, l)
+        self.wp2_pos = np.square(wp) * ~aim                                           # (t,) position costs
         self.lin_scale = (mask * wp[:, None])[:, None, :]                             # (t, 1, k)
         self.ang_scale = ((mask[pose] & rot) * wo[:, None])[:, None, :]               # (tp, 1, k)
         self.wp_col = wp[:, None]
         self.unit_wp = bool(np.all(wp == 1.0))
-        self.one_position = self.t == 1 and not self.n_pose
+        self.one_position = self.t == 1 and not self.n_pose and not self.n_aim
         self.one_pose = self.t == 1 and self.n_pose == 1
         f0 = int(ch.frame_index[0])
         self.g_frame12 = np.array([f0 * 16 + r * 4 + c for r in range(3) for c in range(3)]
@@ -348,8 +386,11 @@ def _kernel_arrays(ch: Chain, pose: np.ndarray, cols: np.ndarray | None, st: _St
     pslot = np.full(len(pose), -1, dtype=np.int64)
     pslot[pose] = np.arange(int(pose.sum()))
     chain = (parent, np.ascontiguousarray(ch.P), lkind, lk, lmult, loff)
+    aax = np.zeros((len(pose), 3))
+    aax[st.aim_idx] = st.aim_axes
     structure = (ch.frame_index.astype(np.int64), pslot, ch.frame_index[pose].astype(np.int64),
-                 ch.dof_links.astype(np.int64), col_of[ch.link_k], ch.link_mult.astype(float),
+                 st.aimk.astype(np.int64), aax, ch.dof_links.astype(np.int64), col_of[ch.link_k],
+                 ch.link_mult.astype(float),
                  ch.link_rot.astype(np.bool_), np.ascontiguousarray(ch.link_mask, dtype=np.bool_))
     solved_arrays = (solved.astype(np.int64), st.lo.astype(float), st.hi.astype(float),
                      st.wrap.astype(np.bool_), st.pinned.astype(np.bool_))
@@ -361,7 +402,7 @@ class _Attempt(NamedTuple):
     W: np.ndarray          # chain link transforms at q
     cost: float            # squared norm of the weighted residual
     perr: np.ndarray       # (t,) [m]
-    oerr: np.ndarray       # (t_pose,) [rad]
+    oerr: np.ndarray       # (t_pose + t_aim,) [rad]: the pose targets', then the aim targets'
     iterations: int
     converged: bool
 
@@ -417,20 +458,20 @@ class _Solver(_Static):
         pb, opts = self.pb, self.opts
         q = np.empty(len(qk))
         W = np.empty((self.chain.n_links, 4, 4))
-        perr, oerr = np.empty(self.t), np.empty(self.n_pose)
+        perr, oerr = np.empty(self.t), np.empty(self.n_orient)
         assert self.kernel is not None
         cost, it, ok = self.kernel.attempt(*kch, *kst, *ksv, self.rest, pb.positions, pb.rotations, self.wp_arr,
                                            self.wo_arr, self.q_chain, qk, budget, self.ptol, self.otol,
                                            float(opts.null_space_gain), _NULL_FAR, float(opts.max_step),
                                            float(opts.damping), q, W, perr, oerr)
-        return _Attempt(q, W, cost, perr, oerr if self.n_pose else _NO_ERR, it, ok)
+        return _Attempt(q, W, cost, perr, oerr if self.n_orient else _NO_ERR, it, ok)
 
     def _costs_compiled(self, Qk: np.ndarray) -> np.ndarray:
         """``costs`` in the compiled kernel."""
         kch, kst, ksv = self.kdata
         pb = self.pb
         assert self.kernel is not None
-        return self.kernel.costs(*kch, kst[0], kst[2], ksv[0], pb.positions, pb.rotations, self.wp_arr,
+        return self.kernel.costs(*kch, *kst[:5], ksv[0], pb.positions, pb.rotations, self.wp_arr,
                                  self.wo_arr, self.q_chain, np.ascontiguousarray(Qk))
 
     def _residual_one_pose(self, W: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
@@ -460,11 +501,18 @@ class _Solver(_Static):
             return ep, cost, np.array((math.sqrt(cost) / self.w0,)), _NO_ERR
         perr = np.sqrt(np.add.reduce(dP * dP, axis=1))
         ep = dP.ravel() if self.unit_wp else (dP * self.wp_col).ravel()
-        if not self.n_pose:
+        if not self.n_orient:
             return ep, float(ep @ ep), perr, _NO_ERR
         e = np.empty(self.m)
         e[:3 * self.t] = ep
-        oerr = np.empty(self.n_pose)
+        oerr = np.empty(self.n_orient)
+        if self.n_aim:                            # aim rows in place of the position rows
+            fi = self.aim_fi
+            d, theta, _, _, _ = aim_rows(W[fi, :3, :3], W[fi, :3, 3], self.aim_axes, pb.positions[self.aim_idx],
+                                         self.aim_pt)
+            e[:3 * self.t].reshape(self.t, 3)[self.aim_idx] = d * self.aim_w
+            perr[self.aim_idx] = 0.0
+            oerr[self.n_pose:] = theta
         M = pb.rotations @ W[self.pose_fi, :3, :3].transpose(0, 2, 1)
         wo = self.wo_list
         for i, m in enumerate(M.tolist()):
@@ -482,7 +530,7 @@ class _Solver(_Static):
         if self.one_position:
             return perr.item(0) / self.ptol
         r = max(perr.tolist()) / self.ptol              # (tolist + max: cheaper than ndarray.max here)
-        if self.n_pose:
+        if self.n_orient:
             r = max(r, max(oerr.tolist()) / self.otol)
         return r
 
@@ -499,10 +547,13 @@ class _Solver(_Static):
         if self.any_trans:
             lin = np.where(self.link_rot, lin, Wf[self.g_axis])
         S = self.S
+        aim = self._aim_jacobian(W, Wf, lin) if self.n_aim else None
         if S is not None:
             lin = (lin * self.link_mask_lin) @ S
         if self.scale_lin:
             lin *= self.lin_scale
+        if aim is not None:
+            lin[self.aim_idx] = aim if S is None else aim @ S
         if not self.n_pose:
             return lin.reshape(3 * self.t, -1)
         if S is not None:
@@ -510,6 +561,22 @@ class _Solver(_Static):
         else:
             ang = Wf[self.g_axis] * self.ang_scale                           # (tp, 3, k)
         return np.concatenate((lin.reshape(3 * self.t, -1), ang.reshape(3 * self.n_pose, -1)))
+
+    def _aim_jacobian(self, W: np.ndarray, Wf: np.ndarray, lin: np.ndarray) -> np.ndarray:
+        """Weighted, masked aim rows (ta, 3, DoF links) from the frames' linear Jacobian columns ``lin``
+        (t, 3, links, unweighted, unmasked): ``w (omega_j x a_w + (I - u_hat u_hat^T) J_p,j / |c - p|)``."""
+        fi = self.aim_fi
+        _, _, a, uh, inv = aim_rows(W[fi, :3, :3], W[fi, :3, 3], self.aim_axes, self.pb.positions[self.aim_idx],
+                                    self.aim_pt)
+        z = Wf[self.g_axis]                                                  # (3, l) DoF link axes
+        ax, ay, az = a[:, 0, None], a[:, 1, None], a[:, 2, None]               # (ta, 1)
+        out = np.stack((z[1] * az - z[2] * ay, z[2] * ax - z[0] * az, z[0] * ay - z[1] * ax), axis=1)
+        out *= self.aim_mask_ang                                             # (ta, 3, l): omega_j x a_w
+        if self.any_aim_point:
+            Jp = lin[self.aim_idx] * self.aim_mask_lin                       # (ta, 3, l)
+            along = np.einsum("ti,til->tl", uh, Jp)                          # u_hat . J_p
+            out += (Jp - uh[:, :, None] * along[:, None, :]) * inv[:, None, None]
+        return out * self.aim_w[:, :, None]
 
     def attempt(self, qk: np.ndarray, budget: int) -> _Attempt:
         """Iterate from qk (inside the limits) for at most ``budget`` linearisations."""
@@ -616,7 +683,12 @@ class _Solver(_Static):
             full[:, self.cols] = Qk
         F = forward_batch(ch, full)
         dP = pb.positions[:, None, :] - F.p[ch.frame_index]                  # (t, B, 3)
-        c = np.einsum("tbi,tbi,t->b", dP, dP, np.square(pb.wp))
+        c = np.einsum("tbi,tbi,t->b", dP, dP, self.wp2_pos)
+        if self.n_aim:
+            fi = self.aim_fi
+            d, _, _, _, _ = aim_rows(F.R[fi], F.p[fi], self.aim_axes[:, None], pb.positions[self.aim_idx][:, None],
+                                     self.aim_pt[:, None])
+            c += np.einsum("tbi,tbi,t->b", d, d, np.square(self.aim_w[:, 0]))
         if self.n_pose:
             M = pb.rotations[:, None] @ F.R[self.pose_fi].transpose(0, 1, 3, 2)
             w = rotation_log_batch(M)                                         # (tp, B, 3)
@@ -764,13 +836,25 @@ _NO_LOCKED: frozenset[int] = frozenset()
 _RESTART_DRAWS = 8     # random draws per restart (the lowest-error one is the start)
 
 
+def _check_aim_points(pb: _Problem, st: _Static, q_start: np.ndarray) -> None:
+    """Refuse an aim point on its frame's origin at q0 (no direction to aim along there)."""
+    W = pb.chain.forward(q_start[pb.chain.dofs])
+    for k, t in enumerate(st.aim_idx.tolist()):
+        if st.aim_pt[k] and float(np.linalg.norm(pb.positions[t] - W[st.aim_fi[k], :3, 3])) < 1e-9:
+            raise KinematicsError(f"target {pb.chain.frames[t]!r}: the aim point {pb.positions[t].tolist()} is at "
+                                  "the frame's origin (at q0): there is no direction to aim along; aim at a "
+                                  "point away from the frame or along a direction (Aim(axis, direction=...))")
+
+
 def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.ArrayLike | None = None,
              **options: object) -> IKResult:
     """Joint values that bring effector (or joint) frames to targets, within the joint limits.
 
     Args:
         skeleton: the kinematic model.
-        targets: frame name -> world position [m] (3-vector) or world pose (4x4 rigid transform [m]).
+        targets: frame name -> world position [m] (3-vector), world pose (4x4 rigid transform [m]) or
+            ``Aim(axis, point=...)`` / ``Aim(axis, direction=...)``: the frame's local unit axis pointed at a
+            world point [m] or along a world direction, roll about it free (see ``puppet.kinematics.aim``).
         q0: initial guess [rad or m], ``dof_names`` order (default ``skeleton.rest``); clipped into the limits.
             DoFs that move none of the targets keep their ``q0`` value.
         **options: see ``IKOptions`` (weights, orientation_weight, position_tolerance=1e-4 m,
@@ -786,7 +870,8 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
         cannot be met, e.g. out of reach or moved only by locked DoFs.
 
     Raises:
-        KinematicsError: NaN/inf or wrongly shaped targets or q0, bad options.
+        KinematicsError: NaN/inf or wrongly shaped targets or q0, bad options, an aim point on its
+            frame's origin at q0.
         UnknownNameError: unknown frame names, option names or locked DoF names (lists the valid ones).
     """
     if not isinstance(skeleton, Skeleton):
@@ -811,6 +896,8 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
         q_start = np.minimum(np.maximum(q_start, skeleton.lower), skeleton.upper)
     solver = _Solver(skeleton, pb, opts, rest, q_start, locked)
     ch = pb.chain
+    if solver.any_aim_point:
+        _check_aim_points(pb, solver, q_start)
     qk = q_start[solver.dofs]
     best = solver.attempt(qk, opts.max_iterations)
     iterations = best.iterations
@@ -825,7 +912,9 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
                 # odd restarts re-draw only the DoFs that move the targets still missed, from the best so far
                 missed = (best.perr > solver.ptol)
                 if solver.n_pose:
-                    missed[solver.pose] |= best.oerr > solver.otol
+                    missed[solver.pose] |= best.oerr[:solver.n_pose] > solver.otol
+                if solver.n_aim:
+                    missed[solver.aim] |= best.oerr[solver.n_pose:] > solver.otol
                 moving = solver.mask[missed].any(axis=0)
                 cands = np.where(moving, cands, best.q)
             start = cands[int(np.argmin(solver.costs(cands)))] if _RESTART_DRAWS > 1 else cands[0]
@@ -839,15 +928,17 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.A
     q[solver.dofs] = best.q
     W, perr, oerr = best.W, best.perr, best.oerr
     residuals: dict[str, TargetResidual] = {}
-    j = 0
+    j, a = 0, solver.n_pose
     for t, name in enumerate(ch.frames):
-        o = 0.0
+        o, kind = 0.0, "position"
         if pb.pose[t]:
-            o = float(oerr[j])
+            o, kind = float(oerr[j]), "pose"
             j += 1
-        residuals[name] = TargetResidual("pose" if pb.pose[t] else "position", float(perr[t]), o,
-                                         W[ch.frame_index[t], :3, 3].copy())
+        elif solver.aimk[t]:
+            o, kind = float(oerr[a]), "aim"
+            a += 1
+        residuals[name] = TargetResidual(kind, float(perr[t]), o, W[ch.frame_index[t], :3, 3].copy())
     return IKResult(q=q, converged=best.converged, position_error=max(perr.tolist()),
-                    orientation_error=max(oerr.tolist()) if solver.n_pose else 0.0,
+                    orientation_error=max(oerr.tolist()) if solver.n_orient else 0.0,
                     iterations=int(iterations), restarts=int(used), residuals=residuals,
                     dof_names=skeleton.dof_tuple)

@@ -48,15 +48,15 @@ def test_kernel_fk_residual_jacobian_match_numpy(seed: int) -> None:
     e_ref, cost_ref, perr_ref, oerr_ref = ref.residual(W_ref)
     m = len(e_ref)
     e, perr, oerr = np.empty(m), np.empty(ref.t), np.empty(ref.n_pose)
-    cost = kernel.residual(W, kst[0], kst[2], ref.pb.positions, ref.pb.rotations, ref.wp_arr, ref.wo_arr, e, perr,
-                           oerr)
+    cost = kernel.residual(W, kst[0], kst[2], kst[3], kst[4], ref.pb.positions, ref.pb.rotations, ref.wp_arr,
+                           ref.wo_arr, e, perr, oerr)
     np.testing.assert_allclose(e, e_ref, atol=1e-12)
     assert cost == pytest.approx(cost_ref, rel=1e-12, abs=1e-15)
     np.testing.assert_allclose(perr, perr_ref, atol=1e-12)
     if ref.n_pose:
         np.testing.assert_allclose(oerr, oerr_ref, atol=1e-12)
     J = np.empty((m, len(qk)))
-    kernel.jacobian(W, kst[0], kst[1], *kst[3:], ref.wp_arr, ref.wo_arr, J)
+    kernel.jacobian(W, kst[0], kst[1], *kst[3:], ref.pb.positions, ref.wp_arr, ref.wo_arr, J)
     np.testing.assert_allclose(J, ref.jacobian(W_ref), atol=1e-12)
 
 
