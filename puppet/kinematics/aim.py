@@ -29,7 +29,7 @@ TARGET_KINDS = "a 3-vector (position [m]), a 4x4 rigid transform (pose) or an Ai
 _MIN_DISTANCE = 1e-12    # [m] below this the direction to an aim point is undefined (see aim_rows)
 
 
-def _vector(value: npt.ArrayLike, what: str, unit: bool) -> tuple[float, float, float]:
+def _vector(value: npt.ArrayLike, what: str, unit: bool) -> Vector3:
     try:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -46,7 +46,10 @@ def _vector(value: npt.ArrayLike, what: str, unit: bool) -> tuple[float, float, 
     return float(v[0]), float(v[1]), float(v[2])
 
 
-@dataclass(frozen=True)
+Vector3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, init=False)
 class Aim:
     """An aim target: the frame's local ``axis`` points at world ``point`` [m] or along world ``direction``.
 
@@ -58,19 +61,19 @@ class Aim:
             direction.
     """
 
-    axis: tuple[float, float, float]
-    point: tuple[float, float, float] | None = None
-    direction: tuple[float, float, float] | None = None
+    axis: Vector3
+    point: Vector3 | None
+    direction: Vector3 | None
 
-    def __post_init__(self) -> None:
-        if (self.point is None) == (self.direction is None):
+    def __init__(self, axis: npt.ArrayLike, point: npt.ArrayLike | None = None,
+                 direction: npt.ArrayLike | None = None) -> None:
+        if (point is None) == (direction is None):
             raise KinematicsError("Aim: give exactly one of point (a world point [m] to aim at) or direction "
                                   "(a world direction to aim along)")
-        object.__setattr__(self, "axis", _vector(self.axis, "axis", unit=True))
-        if self.point is not None:
-            object.__setattr__(self, "point", _vector(self.point, "point", unit=False))
-        else:
-            object.__setattr__(self, "direction", _vector(self.direction, "direction", unit=True))
+        object.__setattr__(self, "axis", _vector(axis, "axis", unit=True))
+        object.__setattr__(self, "point", None if point is None else _vector(point, "point", unit=False))
+        object.__setattr__(self, "direction", None if direction is None else _vector(direction, "direction",
+                                                                                     unit=True))
 
     @property
     def kind(self) -> int:
@@ -78,7 +81,7 @@ class Aim:
         return AIM_POINT if self.point is not None else AIM_DIRECTION
 
     @property
-    def goal(self) -> tuple[float, float, float]:
+    def goal(self) -> Vector3:
         """The point [m] or the unit direction."""
         g = self.point if self.point is not None else self.direction
         assert g is not None

@@ -182,7 +182,7 @@ def _is_rigid(a: np.ndarray, tol: float = 1e-5) -> bool:
     return det > 0.0
 
 
-def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opts: IKOptions) -> _Problem:
+def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], opts: IKOptions) -> _Problem:
     """The problem of one call. Fast path: float64 ndarray targets of a (names, kinds) already seen with
     default weights reuse the cached structure; only the target values are checked and copied."""
     if opts.weights is None and type(targets) is dict:
@@ -228,7 +228,8 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opt
     return _parse_targets_full(skeleton, targets, opts)
 
 
-def _parse_targets_full(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], opts: IKOptions) -> _Problem:
+def _parse_targets_full(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], opts: IKOptions
+                        ) -> _Problem:
     if not isinstance(targets, Mapping):
         raise KinematicsError(f"targets: expected a mapping frame name -> {TARGET_KINDS}, got "
                               f"{type(targets).__name__}")
@@ -244,7 +245,8 @@ def _parse_targets_full(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike]
             raise UnknownNameError("weighted target", str(name), list(targets))
     names = list(targets)
     chain = skeleton.chain(names)  # raises UnknownNameError listing the frames
-    pose, rots, poss, wp, wo, aim, axes = [], [], [], [], [], [], []
+    pose, rots, poss, wp, wo, aim = [], [], [], [], [], []
+    axes: list[tuple[float, float, float]] = []
     for name in names:
         value = targets[name]
         w = weights.get(name, 1.0)
@@ -280,7 +282,7 @@ def _parse_targets_full(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike]
         wp.append(float(w))
     pose_t, wp_t, wo_t, aim_t, axes_t = tuple(pose), tuple(wp), tuple(wo), tuple(aim), tuple(axes)
     return _Problem(chain, pose_t, np.array(poss), np.array(rots).reshape(len(rots), 3, 3), wp_t, wo_t,
-                    (pose_t, wp_t, wo_t, aim_t, axes_t), aim_t, np.array(axes, dtype=float).reshape(len(axes), 3))
+                    (pose_t, wp_t, wo_t, aim_t, axes_t), aim_t, np.array(axes, dtype=np.float64).reshape(len(axes), 3))
 
 
 class _Static:
@@ -846,7 +848,7 @@ def _check_aim_points(pb: _Problem, st: _Static, q_start: np.ndarray) -> None:
                                   "point away from the frame or along a direction (Aim(axis, direction=...))")
 
 
-def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike], q0: npt.ArrayLike | None = None,
+def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], q0: npt.ArrayLike | None = None,
              **options: object) -> IKResult:
     """Joint values that bring effector (or joint) frames to targets, within the joint limits.
 

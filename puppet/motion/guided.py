@@ -21,6 +21,7 @@ from puppet.guiding.follow import Follower
 from puppet.guiding.gaze import GazeSolver
 from puppet.guiding.idle import BlinkShape, GradientNoise, breath
 from puppet.guiding.rigspec import GazeSpec
+from puppet.kinematics.aim import Aim
 from puppet.kinematics.transforms import rotation_exp
 from puppet.motion.guide_specs import (AimTarget, BlinkSpec, BreatheSpec, GuideSpec, JawFromAudioSpec, LookAtSpec,
                                        NoiseSpec, PointAtSpec, ReachSpec, SaccadesSpec)
@@ -191,12 +192,15 @@ def _turn(a: np.ndarray, b: np.ndarray, limit: float) -> np.ndarray:
 
 
 class PointAtTrack(GuideTrack):
-    """An IK orientation target: every frame the effector's ``axis`` is turned toward the target (at
-    most ``speed`` per second) about where the effector is; IK moves the chain."""
+    """An IK aim target (``puppet.kinematics.Aim``): every frame the effector's ``axis`` (its own frame) is
+    aimed along its current direction turned toward the target by at most ``speed`` [rad/s] x the frame's
+    time, and at the target point itself once it is within that turn. Position and roll are left to IK
+    (the null space keeps the posture), so a pan/tilt chain meets it exactly on every frame."""
 
     def __init__(self, name: str, start: float, duration: float | None, effector: str, axis: np.ndarray,
                  target: AimTarget, speed: float) -> None:
-        self.effector, self.axis, self.aim, self.speed = effector, axis, _Aim(target), speed
+        self.effector, self.aim, self.speed = effector, _Aim(target), speed
+        self.axis = np.asarray(axis, dtype=float) / float(np.linalg.norm(axis))
         super().__init__(name, "set", start, duration)
         self.effector_names.add(effector)
 
@@ -206,14 +210,20 @@ class PointAtTrack(GuideTrack):
             return None
         tl, dt = times
         T = state.effector_pose(self.effector)
-        p, R = T[:3, 3].copy(), T[:3, :3]
-        a = R @ self.axis
-        d = self.aim(tl, state) - p
+        a = T[:3, :3] @ self.axis                        # where the axis points now
+        c = self.aim(tl, state)
+        d = c - T[:3, 3]
         norm = float(np.linalg.norm(d))
-        if norm < 1e-9:
-            return TrackSample({}, {self.effector: EffectorTarget(p, R.copy())})
-        turn = _turn(a, d / norm, self.speed * max(dt, 1e-3))
-        return TrackSample({}, {self.effector: EffectorTarget(p, turn @ R)})
+        axis = tuple(self.axis.tolist())
+        if norm < 1e-9:                                  # the point is on the effector: hold the direction
+            return TrackSample({}, {self.effector: EffectorTarget(c, aim=Aim(axis, direction=a))})
+        want = d / norm
+        limit = self.speed * dt
+        if math.atan2(float(np.linalg.norm(np.cross(a, want))), float(a @ want)) <= limit:
+            goal = Aim(axis, point=c)
+        else:
+            goal = Aim(axis, direction=_turn(a, want, limit) @ a)
+        return TrackSample({}, {self.effector: EffectorTarget(c, aim=goal)})
 
 
 class ReachTrack(GuideTrack):

@@ -15,7 +15,6 @@ import numpy as np
 
 from puppet.kinematics import IKResult, Skeleton, solve_ik
 from puppet.kinematics.backend import warm_up
-from puppet.kinematics.transforms import make_transform
 from puppet.motion.chains import chain_dofs
 from puppet.motion.timeline import EffectorTarget, Timeline
 
@@ -119,8 +118,7 @@ class Player:
             chain = self._chains[key]
             q0 = q.copy()
             q0[chain] = self.q_last[chain]
-            goals = {n: (tg.position if tg.rotation is None else make_transform(tg.rotation, tg.position))
-                     for n, tg in targets.items()}
+            goals = {n: tg.goal() for n, tg in targets.items()}
             options = dict(self.ik_options)
             options.setdefault("rest", self.skeleton.clip(q))
             if locked:                       # locked DoFs keep this frame's layered value

@@ -16,7 +16,8 @@ from typing import Protocol
 
 import numpy as np
 
-from puppet.kinematics.transforms import rotation_exp, rotation_log
+from puppet.kinematics.aim import Aim
+from puppet.kinematics.transforms import make_transform, rotation_exp, rotation_log
 from puppet.motion.interp import SPLINES, Curve, Easing, Segment, easing
 
 
@@ -33,10 +34,19 @@ class State(Protocol):
 
 @dataclass(frozen=True)
 class EffectorTarget:
-    """A world-frame target: ``position`` [m] (3,), ``rotation`` 3x3 or None (position only)."""
+    """A world-frame target: ``position`` [m] (3,), ``rotation`` 3x3 or None (position only); or, with
+    ``aim``, an aim target (the effector's axis at a point or along a direction, position free: then
+    ``position`` is only the point aimed at [m], for the run log and plots)."""
 
     position: np.ndarray
     rotation: np.ndarray | None = None
+    aim: Aim | None = None
+
+    def goal(self) -> np.ndarray | Aim:
+        """The ``solve_ik`` target value: the Aim, the 4x4 pose [m] or the position [m]."""
+        if self.aim is not None:
+            return self.aim
+        return self.position if self.rotation is None else make_transform(self.rotation, self.position)
 
 
 @dataclass

@@ -101,7 +101,7 @@ def test_point_at_aims_the_nose_by_ik(write_script, head) -> None:
     T = head.skeleton.frame(frames[-1].q, "nose")
     d = np.array([0.6, 0.3, 0.4]) - T[:3, 3]
     assert math.degrees(math.acos(T[:3, 0] @ d / np.linalg.norm(d))) < 0.5
-    assert frames[-1].ik is not None and frames[-1].ik.converged
+    assert all(f.ik is not None and f.ik.converged for f in frames)      # every frame, the turn included
     # it turned no faster than its speed (90 deg/s by default)
     R = [head.skeleton.frame(f.q, "nose")[:3, 0] for f in frames]
     step = [math.degrees(math.acos(min(1.0, float(a @ b)))) for a, b in zip(R, R[1:])]
