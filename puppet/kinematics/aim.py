@@ -110,6 +110,27 @@ def aim_rows(R: np.ndarray, p: np.ndarray, axes: np.ndarray, goals: np.ndarray, 
     return uh - a, theta, a, uh, inv
 
 
+def aim_one(v: list[float], axis: Vector3, goal: list[float], point: bool
+            ) -> tuple[float, float, float, float, float, float, float, float]:
+    """One aim target in plain floats (the solver's hot path; ``aim_rows`` for batches): ``v`` the frame's
+    rotation entries (row-major) and origin [m], 12 floats. Returns a_w (3), u_hat (3), the ``J_p`` scale and
+    theta [rad], with the same conventions as ``aim_rows``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = v
+    x, y, z = axis
+    a0, a1, a2 = r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
+    if point:
+        u0, u1, u2 = goal[0] - px, goal[1] - py, goal[2] - pz
+    else:
+        u0, u1, u2 = goal
+    n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    if n < _MIN_DISTANCE:
+        return a0, a1, a2, -a0, -a1, -a2, 0.0, math.pi
+    u0, u1, u2 = u0 / n, u1 / n, u2 / n
+    c0, c1, c2 = a1 * u2 - a2 * u1, a2 * u0 - a0 * u2, a0 * u1 - a1 * u0
+    theta = math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), a0 * u0 + a1 * u1 + a2 * u2)
+    return a0, a1, a2, u0, u1, u2, (1.0 / n if point else 0.0), theta
+
+
 def aim_angle(R: np.ndarray, p: np.ndarray, aim: Aim) -> float:
     """The angle [rad] between the frame's aimed axis (rotation R, origin p [m]) and its goal."""
     a = R @ np.array(aim.axis)

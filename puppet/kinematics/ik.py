@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from puppet.errors import KinematicsError, UnknownNameError
-from puppet.kinematics.aim import AIM_POINT, TARGET_KINDS, Aim, aim_rows
+from puppet.kinematics.aim import AIM_POINT, TARGET_KINDS, Aim, aim_one, aim_rows
 from puppet.kinematics.backend import BACKENDS
 from puppet.kinematics.backend import kernel as _kernel_for
 from puppet.kinematics.chain import Chain, forward_batch
@@ -341,6 +341,10 @@ class _Static:
         self.aim_mask_lin = link_mask[aim][:, None, :].astype(float)                  # (ta, 1, l)
         self.aim_mask_ang = (link_mask[aim] & link_rot)[:, None, :].astype(float)     # (ta, 1, l)
         self.wp2_pos = np.square(wp) * ~aim                                           # (t,) position costs
+        self.g_aim = np.array([[f * 16 + r * 4 + c for r in range(3) for c in range(4)] for f in self.aim_fi.tolist()],
+                              dtype=np.int64).reshape(self.n_aim, 12)[:, [0, 1, 2, 4, 5, 6, 8, 9, 10, 3, 7, 11]]
+        self.aim_list = [(tuple(ax), bool(pt), float(w)) for ax, pt, w in
+                         zip(self.aim_axes.tolist(), self.aim_pt.tolist(), wp[aim].tolist())]
         self.lin_scale = (mask * wp[:, None])[:, None, :]                             # (t, 1, k)
         self.ang_scale = ((mask[pose] & rot) * wo[:, None])[:, None, :]               # (tp, 1, k)
         self.wp_col = wp[:, None]
@@ -509,12 +513,15 @@ class _Solver(_Static):
         e[:3 * self.t] = ep
         oerr = np.empty(self.n_orient)
         if self.n_aim:                            # aim rows in place of the position rows
-            fi = self.aim_fi
-            d, theta, _, _, _ = aim_rows(W[fi, :3, :3], W[fi, :3, 3], self.aim_axes, pb.positions[self.aim_idx],
-                                         self.aim_pt)
-            e[:3 * self.t].reshape(self.t, 3)[self.aim_idx] = d * self.aim_w
-            perr[self.aim_idx] = 0.0
-            oerr[self.n_pose:] = theta
+            goals = pb.positions[self.aim_idx].tolist()
+            for k, (v, (axis, point, w)) in enumerate(zip(W.reshape(-1)[self.g_aim].tolist(), self.aim_list)):
+                a0, a1, a2, u0, u1, u2, _, theta = aim_one(v, axis, goals[k], point)
+                i = int(self.aim_idx[k])
+                e[3 * i] = w * (u0 - a0)
+                e[3 * i + 1] = w * (u1 - a1)
+                e[3 * i + 2] = w * (u2 - a2)
+                perr[i] = 0.0
+                oerr[self.n_pose + k] = theta
         M = pb.rotations @ W[self.pose_fi, :3, :3].transpose(0, 2, 1)
         wo = self.wo_list
         for i, m in enumerate(M.tolist()):
@@ -567,16 +574,20 @@ class _Solver(_Static):
     def _aim_jacobian(self, W: np.ndarray, Wf: np.ndarray, lin: np.ndarray) -> np.ndarray:
         """Weighted, masked aim rows (ta, 3, DoF links) from the frames' linear Jacobian columns ``lin``
         (t, 3, links, unweighted, unmasked): ``w (omega_j x a_w + (I - u_hat u_hat^T) J_p,j / |c - p|)``."""
-        fi = self.aim_fi
-        _, _, a, uh, inv = aim_rows(W[fi, :3, :3], W[fi, :3, 3], self.aim_axes, self.pb.positions[self.aim_idx],
-                                    self.aim_pt)
+        goals = self.pb.positions[self.aim_idx].tolist()
+        rows = [aim_one(v, axis, goals[k], point) for k, (v, (axis, point, _)) in
+                enumerate(zip(Wf[self.g_aim].tolist(), self.aim_list))]
+        A = np.array(rows)                                                   # (ta, 8): a_w, u_hat, scale, theta
+        a, uh, inv = A[:, 0:3, None], A[:, 3:6], A[:, 6]
         z = Wf[self.g_axis]                                                  # (3, l) DoF link axes
-        ax, ay, az = a[:, 0, None], a[:, 1, None], a[:, 2, None]               # (ta, 1)
-        out = np.stack((z[1] * az - z[2] * ay, z[2] * ax - z[0] * az, z[0] * ay - z[1] * ax), axis=1)
-        out *= self.aim_mask_ang                                             # (ta, 3, l): omega_j x a_w
+        out = np.empty((len(A), 3, z.shape[1]))                              # omega_j x a_w
+        out[:, 0] = z[1] * a[:, 2] - z[2] * a[:, 1]
+        out[:, 1] = z[2] * a[:, 0] - z[0] * a[:, 2]
+        out[:, 2] = z[0] * a[:, 1] - z[1] * a[:, 0]
+        out *= self.aim_mask_ang
         if self.any_aim_point:
             Jp = lin[self.aim_idx] * self.aim_mask_lin                       # (ta, 3, l)
-            along = np.einsum("ti,til->tl", uh, Jp)                          # u_hat . J_p
+            along = (uh[:, :, None] * Jp).sum(axis=1)                        # u_hat . J_p (ta, l)
             out += (Jp - uh[:, :, None] * along[:, None, :]) * inv[:, None, None]
         return out * self.aim_w[:, :, None]
 
