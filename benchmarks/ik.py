@@ -5,6 +5,7 @@ Run from the repository root (``pip install -e '.[bench]'`` for the baselines an
     python benchmarks/ik.py --suite real --n 500     # issue 13's table: Panda, UR5, Talos arm URDFs
     python benchmarks/ik.py --suite clip             # marionette clip: solve_ik per frame vs solve_ik_batch
     python benchmarks/ik.py --suite classic          # the built-in arms and the marionette vs ikpy/pinocchio
+    python benchmarks/ik.py --suite aim --n 300      # aim targets (Aim) against full poses, same q, same run
     python benchmarks/ik.py --n 50                   # everything, quicker
 
 Cases: a Panda-like 7-DoF arm (position and pose targets), a UR5-like 6-DoF arm (pose targets), the
@@ -737,6 +738,64 @@ def run_clip(frames: int, repeats: int, seed: int) -> None:
           f"{np.median(seq_times) / np.median(batch_times):.1f}x)")
 
 
+def run_aim(n: int, seed: int) -> None:
+    """Aim targets (``Aim``: an axis at a point, roll free) against the full pose of the same q, same run:
+    the Panda hand's z axis at a point 0.2-1 m along it and along a direction, the head's nose (x) at a
+    point 0.3-2 m ahead; from the rest pose ("neutral") and from the answer + U(-0.05, 0.05) rad
+    ("tracking"). Success: the angle from FK of the returned q <= 1e-3 rad (pose: also <= 1e-4 m) and q
+    inside the limits. Solvers take turns in blocks of ``BLOCK`` targets."""
+    from puppet.kinematics import Aim
+    from puppet.kinematics.aim import aim_angle
+    head = load_rig(ROOT / "configs" / "rigs" / "animatronic_head.yaml").skeleton
+    cases = [("Panda hand z at a point", panda_arm(), "hand", (0, 0, 1), "point"),
+             ("Panda hand z along a direction", panda_arm(), "hand", (0, 0, 1), "direction"),
+             ("head nose x at a point", head, "nose", (1, 0, 0), "point")]
+    labels = ["aim", "pose (same q)", "aim (numpy)", "pose (numpy)"] if _compiled() else ["aim", "pose (same q)"]
+    print(f"\nAim targets, {n} per case; success = aim angle <= {OTOL} rad (pose also <= {PTOL} m) from FK, inside "
+          "the limits\n")
+    print("| case | seed | target | success [%] | median [ms] | p95 [ms] | iterations (mean) | median vs aim |")
+    print("|---|---|---|---:|---:|---:|---:|---:|")
+    for name, sk, eff, axis, kind in cases:
+        rng = np.random.default_rng(seed)
+        chain = sk.chain([eff])
+        work = []
+        for _ in range(n):
+            q = sk.rest.copy()
+            q[chain.dofs] = random_q(sk, rng)[chain.dofs]
+            T = sk.frame(q, eff)
+            a = T[:3, :3] @ np.array(axis, dtype=float)
+            aim = (Aim(axis, point=T[:3, 3] + a * rng.uniform(0.2, 2.0 if sk is head else 1.0))
+                   if kind == "point" else Aim(axis, direction=a))
+            noisy = sk.clip(q + np.where(np.isin(np.arange(sk.n), chain.dofs), rng.uniform(-0.05, 0.05, sk.n), 0))
+            work.append((aim, T, q, noisy))
+        for seed_name in ("neutral", "tracking"):
+            stats: dict[str, list] = {k: [[], [], 0] for k in labels}
+            for b0 in range(0, n, BLOCK):
+                for label in labels:
+                    be = "numpy" if label.endswith("(numpy)") else "auto"
+                    times, its, ok = stats[label]
+                    for aim, T, _q, noisy in work[b0:b0 + BLOCK]:
+                        goal = aim if label.startswith("aim") else T
+                        q0 = sk.rest if seed_name == "neutral" else noisy
+                        t0 = time.perf_counter()
+                        r = solve_ik(sk, {eff: goal}, q0, backend=be)
+                        times.append(time.perf_counter() - t0)
+                        its.append(r.iterations)
+                        F = sk.frame(r.q, eff)
+                        good = aim_angle(F[:3, :3], F[:3, 3], aim) <= OTOL
+                        if not label.startswith("aim"):
+                            good = rotation_angle(F[:3, :3], T[:3, :3]) <= OTOL and \
+                                np.linalg.norm(F[:3, 3] - T[:3, 3]) <= PTOL
+                        good = good and bool(np.all(r.q >= sk.lower) and np.all(r.q <= sk.upper))
+                        stats[label][2] = ok = ok + good
+            base = float(np.median(stats["aim"][0]))
+            for label in labels:
+                times, its, ok = stats[label]
+                t = np.array(times) * 1e3
+                print(f"| {name} | {seed_name} | {label} | {100 * ok / n:.1f} | {np.median(t):.3f} | "
+                      f"{np.percentile(t, 95):.3f} | {np.mean(its):.1f} | {np.median(t) / (base * 1e3):.2f} |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200, help="targets per case (default 200)")
@@ -744,7 +803,7 @@ def main() -> int:
     ap.add_argument("--no-ikpy", action="store_true", help="skip ikpy")
     ap.add_argument("--no-pinocchio", action="store_true", help="skip pinocchio")
     ap.add_argument("--case", help="only the cases whose name contains this text (e.g. '7-DoF arm, position')")
-    ap.add_argument("--suite", choices=["real", "clip", "classic", "all"], default="all",
+    ap.add_argument("--suite", choices=["real", "clip", "classic", "aim", "all"], default="all",
                     help="real: example-robot-data URDFs vs TRAC-IK/placo/ikpy (issue 13); clip: marionette clip, "
                     "solve_ik vs solve_ik_batch; classic: the built-in arms and the marionette vs ikpy/pinocchio")
     ap.add_argument("--skip", default="", help="comma-separated baselines to leave out of the real suite "
@@ -795,6 +854,8 @@ def main() -> int:
     if args.suite in ("classic", "all"):
         results = run(args.n, args.seed, use_ikpy, use_pin, args.case)
         report(results, args.n)
+    if args.suite in ("aim", "all"):
+        run_aim(args.n, args.seed)
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} (1/5/15 min)")
     return 0
 
