@@ -27,26 +27,33 @@ AIM_POINT, AIM_DIRECTION = 1, 2          # the kind codes of aim targets (0: pos
 #: what ``solve_ik`` accepts as a target value (for error messages)
 TARGET_KINDS = "a 3-vector (position [m]), a 4x4 rigid transform (pose) or an Aim (axis at a point or direction)"
 _MIN_DISTANCE = 1e-12    # [m] below this the direction to an aim point is undefined (see aim_rows)
+Vector3 = tuple[float, float, float]
 
 
 def _vector(value: npt.ArrayLike, what: str, unit: bool) -> Vector3:
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise KinematicsError(f"Aim {what}: not numeric: {value!r}") from None
-    if v.shape != (3,):
-        raise KinematicsError(f"Aim {what}: expected a 3-vector, got shape {v.shape}")
-    if not np.isfinite(v).all():
+    if type(value) is np.ndarray and value.shape == (3,):
+        value = value.tolist()
+    if type(value) in (tuple, list) and len(value) == 3:          # type: ignore[arg-type]
+        try:
+            x, y, z = (float(c) for c in value)                       # type: ignore[union-attr, arg-type]
+        except (TypeError, ValueError):
+            raise KinematicsError(f"Aim {what}: not numeric: {value!r}") from None
+    else:
+        try:
+            v = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise KinematicsError(f"Aim {what}: not numeric: {value!r}") from None
+        if v.shape != (3,):
+            raise KinematicsError(f"Aim {what}: expected a 3-vector, got shape {v.shape}")
+        x, y, z = v.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise KinematicsError(f"Aim {what}: contains NaN or inf")
     if unit:
-        n = float(np.linalg.norm(v))
+        n = math.sqrt(x * x + y * y + z * z)
         if n < 1e-9:
             raise KinematicsError(f"Aim {what}: a zero vector has no direction")
-        v = v / n
-    return float(v[0]), float(v[1]), float(v[2])
-
-
-Vector3 = tuple[float, float, float]
+        x, y, z = x / n, y / n, z / n
+    return x, y, z
 
 
 @dataclass(frozen=True, init=False)

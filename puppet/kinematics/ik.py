@@ -849,14 +849,22 @@ _NO_LOCKED: frozenset[int] = frozenset()
 _RESTART_DRAWS = 8     # random draws per restart (the lowest-error one is the start)
 
 
-def _check_aim_points(pb: _Problem, st: _Static, q_start: np.ndarray) -> None:
-    """Refuse an aim point on its frame's origin at q0 (no direction to aim along there)."""
-    W = pb.chain.forward(q_start[pb.chain.dofs])
-    for k, t in enumerate(st.aim_idx.tolist()):
-        if st.aim_pt[k] and float(np.linalg.norm(pb.positions[t] - W[st.aim_fi[k], :3, 3])) < 1e-9:
-            raise KinematicsError(f"target {pb.chain.frames[t]!r}: the aim point {pb.positions[t].tolist()} is at "
-                                  "the frame's origin (at q0): there is no direction to aim along; aim at a "
-                                  "point away from the frame or along a direction (Aim(axis, direction=...))")
+def _check_aim_points(pb: _Problem, st: _Solver, q_start: np.ndarray) -> None:
+    """Refuse an aim point on its frame's origin at q0 (no direction to aim along there), once the first
+    attempt has not converged (one that found its way off it is a valid answer)."""
+    ch = pb.chain
+    full = q_start[ch.dofs]
+    if st.kernel is not None:                    # (the compiled FK: a few microseconds)
+        W = np.empty((ch.n_links, 4, 4))
+        st.kernel.fk(*st.kdata[0], full, W)
+    else:
+        W = ch.forward(full)
+    origins = W.reshape(-1)[st.g_aim[:, 9:]].tolist()
+    for k, (goal, origin, (_, point, _)) in enumerate(zip(pb.positions[st.aim_idx].tolist(), origins, st.aim_list)):
+        if point and math.dist(goal, origin) < 1e-9:
+            raise KinematicsError(f"target {ch.frames[int(st.aim_idx[k])]!r}: the aim point {goal} is at the frame's "
+                                  "origin (at q0): there is no direction to aim along; aim at a point away from the "
+                                  "frame or along a direction (Aim(axis, direction=...))")
 
 
 def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], q0: npt.ArrayLike | None = None,
@@ -884,7 +892,7 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], q0:
 
     Raises:
         KinematicsError: NaN/inf or wrongly shaped targets or q0, bad options, an aim point on its
-            frame's origin at q0.
+            frame's origin at q0 that the first attempt could not get off.
         UnknownNameError: unknown frame names, option names or locked DoF names (lists the valid ones).
     """
     if not isinstance(skeleton, Skeleton):
@@ -909,10 +917,10 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], q0:
         q_start = np.minimum(np.maximum(q_start, skeleton.lower), skeleton.upper)
     solver = _Solver(skeleton, pb, opts, rest, q_start, locked)
     ch = pb.chain
-    if solver.any_aim_point:
-        _check_aim_points(pb, solver, q_start)
     qk = q_start[solver.dofs]
     best = solver.attempt(qk, opts.max_iterations)
+    if not best.converged and solver.any_aim_point:   # (checked only then: a compiled FK call costs ~30 us)
+        _check_aim_points(pb, solver, q_start)
     iterations = best.iterations
     used = 0
     if not best.converged and opts.restarts and len(qk):
