@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from puppet.errors import KinematicsError, UnknownNameError
-from puppet.kinematics.aim import Aim
+from puppet.kinematics.aim import AIM_POINT, Aim, aim_rows
 from puppet.kinematics.backend import kernel as _kernel_for
 from puppet.kinematics.chain import Chain, Frames, forward_batch
 from puppet.kinematics.ik import _NULL_FAR, _OPTION_NAMES, IKOptions, IKResult, _parse_targets, _Static, solve_ik
@@ -49,7 +49,7 @@ class BatchIKResult:
         q: (frames, n) solutions [rad or m] in ``dof_names`` order, always within the joint limits.
         converged: (frames,) every target of the frame met its tolerances.
         position_error: (frames,) max position error over the targets [m].
-        orientation_error: (frames,) max orientation error over the pose targets [rad] (0 without any).
+        orientation_error: (frames,) max orientation error over the pose and aim targets [rad] (0 without any).
         iterations: vectorised linearisations per frame (frames,), plus those of ``solve_ik`` fallbacks.
         fallbacks: how many frames the vectorised loop left to ``solve_ik``.
         dof_names: names of the columns of q.
@@ -72,26 +72,57 @@ class BatchIKResult:
 
 
 # ------------------------------------------------------------------------------------------ problem
-def _refuse_aims(targets_per_frame: object) -> None:
-    """Aim targets are for ``solve_ik`` (one frame at a time): say so, naming the first one."""
+AimKinds = dict[str, tuple[int, tuple[float, float, float]]]    # target -> (AIM_POINT | AIM_DIRECTION, axis)
+
+
+def _take_aims(targets_per_frame: object) -> tuple[object, AimKinds]:
+    """Aim targets -> their goals ((frames, 3) points [m] or directions), with each one's kind and axis, which
+    must stay the same over the clip (only the point or direction moves). Other targets pass unchanged."""
+    def goals(name: str, values: Sequence[object]) -> tuple[list[tuple[float, float, float]], tuple]:
+        first = values[0]
+        if not isinstance(first, Aim):
+            raise KinematicsError(f"target {name!r}: frame 0 is not an Aim, a later frame is; keep one kind of "
+                                  "target per name over the clip")
+        for i, v in enumerate(values):
+            if not isinstance(v, Aim):
+                raise KinematicsError(f"target {name!r}: frame {i} is not an Aim, frame 0 is; keep one kind of "
+                                      "target per name over the clip")
+            if v.kind != first.kind or v.axis != first.axis:
+                raise KinematicsError(f"target {name!r}: frame {i} changes the aim's axis or its kind (point / "
+                                      "direction); only the point or direction may move over a clip")
+        return [v.goal for v in values if isinstance(v, Aim)], (first.kind, first.axis)
+
+    aims: AimKinds = {}
     if isinstance(targets_per_frame, Mapping):
-        items = [(n, v) for n, v in targets_per_frame.items()
-                 if isinstance(v, Aim) or (isinstance(v, Sequence) and not isinstance(v, (str, bytes))
-                                           and any(isinstance(x, Aim) for x in v))]
-    elif isinstance(targets_per_frame, Sequence) and not isinstance(targets_per_frame, (str, bytes)):
-        items = [(n, v) for f in targets_per_frame if isinstance(f, Mapping) for n, v in f.items()
-                 if isinstance(v, Aim)]
-    else:
-        return
-    if items:
-        raise KinematicsError(f"target {items[0][0]!r}: solve_ik_batch takes positions (frames, 3) and poses "
-                              "(frames, 4, 4) only, not aim targets (Aim); solve aim targets frame by frame "
-                              "with solve_ik")
+        out: dict[str, object] = dict(targets_per_frame)
+        for n, v in targets_per_frame.items():
+            if isinstance(v, Aim):
+                raise KinematicsError(f"target {n!r}: one Aim for the whole clip; give one per frame (a list)")
+            if (isinstance(v, Sequence) and not isinstance(v, (str, bytes)) and len(v)
+                    and any(isinstance(x, Aim) for x in v)):
+                out[n], aims[n] = goals(n, v)
+        return out, aims
+    if isinstance(targets_per_frame, Sequence) and not isinstance(targets_per_frame, (str, bytes)):
+        frames = list(targets_per_frame)
+        if not frames or not isinstance(frames[0], Mapping):
+            return targets_per_frame, aims
+        names = [n for n in frames[0] if any(isinstance(f, Mapping) and isinstance(f.get(n), Aim) for f in frames)]
+        if not names:
+            return targets_per_frame, aims
+        cols = {}
+        for n in names:
+            if not all(isinstance(f, Mapping) and n in f for f in frames):
+                return targets_per_frame, aims                 # (_stack_targets names the frame that lacks it)
+            cols[n], aims[n] = goals(n, [f[n] for f in frames])
+        return [{n: (cols[n][i] if n in cols else v) for n, v in f.items()} for i, f in enumerate(frames)], aims
+    return targets_per_frame, aims
 
 
-def _stack_targets(skeleton: Skeleton, targets_per_frame: object) -> tuple[list[str], dict[str, np.ndarray], int]:
-    """Frame-major targets -> (names, name -> (F, 3) or (F, 4, 4) array, F); validated."""
-    _refuse_aims(targets_per_frame)
+def _stack_targets(skeleton: Skeleton, targets_per_frame: object
+                   ) -> tuple[list[str], dict[str, np.ndarray], int, AimKinds]:
+    """Frame-major targets -> (names, name -> (F, 3) or (F, 4, 4) array, F, aim targets' kinds and axes);
+    validated. An aim target's array holds its points [m] or directions."""
+    targets_per_frame, aims = _take_aims(targets_per_frame)
     if isinstance(targets_per_frame, Mapping):
         names = list(targets_per_frame)
         try:
@@ -137,7 +168,12 @@ def _stack_targets(skeleton: Skeleton, targets_per_frame: object) -> tuple[list[
             if not rigid.all():
                 raise KinematicsError(f"target {n!r}: frame {int(np.flatnonzero(~rigid)[0])} is not a rigid "
                                       "transform (rotation block orthonormal with det +1, last row 0 0 0 1)")
-    return names, arrays, F
+    return names, arrays, F, aims
+
+
+def _aim(kind_axis: tuple[int, tuple[float, float, float]], goal: np.ndarray) -> Aim:
+    kind, axis = kind_axis
+    return Aim(axis, point=goal) if kind == AIM_POINT else Aim(axis, direction=goal)
 
 
 class _BatchProblem:
@@ -147,8 +183,8 @@ class _BatchProblem:
     """
 
     def __init__(self, sk: Skeleton, names: list[str], arrays: dict[str, np.ndarray], opts: IKOptions,
-                 q_start: np.ndarray) -> None:
-        first = {n: arrays[n][0] for n in names}
+                 q_start: np.ndarray, aims: AimKinds) -> None:
+        first = {n: (_aim(aims[n], arrays[n][0]) if n in aims else arrays[n][0]) for n in names}
         pb = _parse_targets(sk, first, opts)      # validates names and weights, gives kinds and weights
         chain: Chain = pb.chain
         locked = frozenset(sk.index(name) for name in opts.locked)
@@ -166,6 +202,9 @@ class _BatchProblem:
         self.rest = sk.rest[st.dofs]                       # (the compiled kernel's argument; no null space)
         self.pose = st.pose
         self.t, self.n_pose = st.t, st.n_pose
+        self.aim, self.n_aim, self.n_orient = st.aim, st.n_aim, st.n_orient
+        self.aim_idx, self.aim_fi = st.aim_idx, st.aim_fi
+        self.aim_axes, self.aim_pt = st.aim_axes, st.aim_pt
         self.P = np.stack([arrays[n][:, :3, 3] if arrays[n].ndim == 3 else arrays[n] for n in names], axis=1)
         self.R = (np.stack([arrays[n][:, :3, :3] for n, p in zip(names, pb.pose) if p], axis=1)
                   if st.n_pose else np.zeros((len(self.P), 0, 3, 3)))
@@ -187,6 +226,7 @@ class _BatchProblem:
         self.pose_index = ch.frame_index[self.pose]
         self.lin_scale = (self.link_mask * self.wp[:, None])[:, :, None]                  # (t, l, 1)
         self.ang_scale = ((self.link_mask[self.pose] & self.link_rot) * self.wo[:, None])[:, None, :]  # (tp, 1, l)
+        self.aim_ang = (self.link_mask[self.aim] & self.link_rot) * self.wp[self.aim][:, None]      # (ta, l)
 
 
 # ------------------------------------------------------------------------------------------ kernels
@@ -205,22 +245,40 @@ class _Batch:
         full[:, bp.cols] = Qk
         return full
 
-    def residual(self, W: Frames, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Weighted residuals e (B, m), costs (B,), position errors (B, t) [m], orientation errors (B, tp)."""
+    def _aims(self, W: Frames, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                            np.ndarray]:
+        """``aim_rows`` of the aim targets, (ta, B, ...) each."""
         bp = self.bp
+        fi = bp.aim_fi
+        return aim_rows(W.R[fi], W.p[fi], bp.aim_axes[:, None], bp.P[frames][:, bp.aim_idx].transpose(1, 0, 2),
+                        bp.aim_pt[:, None])
+
+    def residual(self, W: Frames, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted residuals e (B, m), costs (B,), position errors (B, t) [m], orientation errors (B, tp + ta)
+        [rad] (the pose targets', then the aim targets')."""
+        bp = self.bp
+        B = len(frames)
         dP = bp.P[frames] - W.p[bp.frame_index].transpose(1, 0, 2)          # (B, t, 3)
         perr = np.sqrt(np.einsum("bti,bti->bt", dP, dP))
-        ep = (dP * bp.wp[:, None]).reshape(len(frames), -1)
+        ep = (dP * bp.wp[:, None]).reshape(B, -1)
+        aerr = np.zeros((B, 0))
+        if bp.n_aim:                                   # aim rows in place of the position rows
+            d, theta, _, _, _ = self._aims(W, frames)
+            ep = ep.reshape(B, bp.t, 3)
+            ep[:, bp.aim_idx] = (d * bp.wp[bp.aim_idx][:, None, None]).transpose(1, 0, 2)
+            ep = ep.reshape(B, -1)
+            perr[:, bp.aim_idx] = 0.0
+            aerr = theta.T
         if not bp.n_pose:
-            return ep, np.einsum("bi,bi->b", ep, ep), perr, np.zeros((len(frames), 0))
+            return ep, np.einsum("bi,bi->b", ep, ep), perr, aerr
         Rw = W.R[bp.pose_index].transpose(1, 0, 2, 3)                        # (B, tp, 3, 3)
         w = rotation_log_batch(bp.R[frames] @ Rw.transpose(0, 1, 3, 2))             # (B, tp, 3)
         oerr = np.sqrt(np.einsum("bti,bti->bt", w, w))
-        e = np.concatenate((ep, (w * bp.wo[:, None]).reshape(len(frames), -1)), axis=1)
-        return e, np.einsum("bi,bi->b", e, e), perr, oerr
+        e = np.concatenate((ep, (w * bp.wo[:, None]).reshape(B, -1)), axis=1)
+        return e, np.einsum("bi,bi->b", e, e), perr, np.concatenate((oerr, aerr), axis=1)
 
-    def jacobian(self, W: Frames) -> np.ndarray:
-        """Weighted Jacobians (B, m, k)."""
+    def jacobian(self, W: Frames, frames: np.ndarray) -> np.ndarray:
+        """Weighted Jacobians (B, m, k) (``frames``: the clip frames of W, for the aim targets' goals)."""
         bp = self.bp
         z = W.R[bp.links, :, :, 2]                                           # (l, B, 3)
         o = W.p[bp.links]                                                    # (l, B, 3)
@@ -234,6 +292,14 @@ class _Batch:
         if not bp.link_rot.all():
             lin[:, :, ~bp.link_rot] = z[~bp.link_rot].transpose(2, 0, 1)[:, None]
         lin *= bp.lin_scale                                                  # (t, l, 1) mask * weight
+        if bp.n_aim:    # w (omega_j x a_w + (I - u_hat u_hat^T) J_p,j / |c - p|), J_p already weighted, masked
+            _, _, a, uh, inv = self._aims(W, frames)                         # (ta, B, 3), (ta, B)
+            za = np.cross(z[None], a[:, None])                               # (ta, l, B, 3)
+            za *= bp.aim_ang[:, :, None, None]
+            Jp = lin[:, bp.aim_idx]                                          # (3, ta, l, B)
+            along = np.einsum("tbi,itlb->tlb", uh, Jp)
+            proj = Jp - uh.transpose(2, 0, 1)[:, :, None] * along[None]
+            lin[:, bp.aim_idx] = za.transpose(3, 0, 1, 2) + proj * inv[None, :, None, :]
         lin = lin.transpose(3, 1, 0, 2)                                      # (B, t, 3, l)
         if bp.S is not None:
             lin = lin @ bp.S
@@ -279,7 +345,7 @@ class _Batch:
                 break          # a few hard frames left: solve_ik (null space, restarts) takes them
             iters[act] += 1
             attempt_it[act] += 1
-            J = self.jacobian(W.take(act))
+            J = self.jacobian(W.take(act), frames[act])
             ea = e[act]
             Qa = Q[act]
             # active set: a DoF on a limit whose descent direction points outwards leaves the step
@@ -320,7 +386,9 @@ class _Batch:
                     restarts[again] += 1
                     missed = best[2][again] > bp.ptol                     # (r, t)
                     if bp.n_pose:
-                        missed[:, bp.pose] |= best[3][again] > bp.otol
+                        missed[:, bp.pose] |= best[3][again][:, :bp.n_pose] > bp.otol
+                    if bp.n_aim:
+                        missed[:, bp.aim] |= best[3][again][:, bp.n_pose:] > bp.otol
                     moving = (missed.astype(float) @ bp.static.mask.astype(float)) > 0   # (r, k)
                     lo = np.where(np.isfinite(bp.lo), bp.lo, best[0][again] - math.pi)
                     hi = np.where(np.isfinite(bp.hi), bp.hi, best[0][again] + math.pi)
@@ -370,7 +438,7 @@ class _Clip:
     restarts), in the compiled kernel or, without it, by ``solve_ik(restarts=0)``."""
 
     def __init__(self, sk: Skeleton, bp: _BatchProblem, opts: IKOptions, options: Mapping[str, object],
-                 frame_targets: Callable[[int], dict[str, np.ndarray]], names: list[str], F: int,
+                 frame_targets: Callable[[int], dict[str, np.ndarray | Aim]], names: list[str], F: int,
                  kern: ModuleType | None) -> None:
         self.sk, self.bp, self.opts, self.kern = sk, bp, opts, kern
         self.frame_targets, self.names = frame_targets, names
@@ -378,7 +446,7 @@ class _Clip:
         self.q = np.empty((F, sk.n))
         self.conv = np.zeros(F, dtype=np.bool_)
         self.perr = np.zeros((F, bp.t))
-        self.oerr = np.zeros((F, bp.n_pose))
+        self.oerr = np.zeros((F, bp.n_orient))
         self.iters = np.zeros(F, dtype=np.int64)
         self._Q = np.zeros((F, bp.k))                 # the kernel's solved-DoF rows
 
@@ -394,7 +462,8 @@ class _Clip:
         self.q[i], self.conv[i] = res.q, res.converged
         self.iters[i] += res.iterations
         self.perr[i] = [res.residuals[n].position_error for n in self.names]
-        self.oerr[i] = [res.residuals[n].orientation_error for n, p in zip(self.names, self.bp.pose) if p]
+        self.oerr[i] = ([res.residuals[n].orientation_error for n, p in zip(self.names, self.bp.pose) if p]
+                        + [res.residuals[n].orientation_error for n, a in zip(self.names, self.bp.aim) if a])
 
     def run(self, order: np.ndarray, seeds: np.ndarray, chained: bool, stop: bool) -> int:
         """Solve frames ``order`` from ``seeds`` (full q, one per frame, or only the first when ``chained``:
@@ -453,8 +522,8 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
         skeleton: the kinematic model.
         targets_per_frame: either a list (one entry per frame) of ``{frame name: target}`` with the same
             names in every frame, or ``{frame name: array}`` with (frames, 3) world positions [m] or
-            (frames, 4, 4) world poses per target. Aim targets (``Aim``) are refused: solve them frame by
-            frame with ``solve_ik``.
+            (frames, 4, 4) world poses per target; an aim target is an ``Aim`` per frame (a list), its axis
+            and kind (point or direction) the same in every frame.
         q0: initial guess of frame 0 [rad or m] (default ``skeleton.rest``); locked DoFs and DoFs that
             move none of the targets keep its (clipped) value in every frame.
         **options: those of ``solve_ik`` (``IKOptions``); ``max_iterations``, ``restarts`` and ``seed``
@@ -466,7 +535,7 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
 
     Raises:
         KinematicsError / UnknownNameError: as ``solve_ik`` (bad targets, frames, options, locked names),
-            and frames whose targets differ in names or shapes; aim targets.
+            and frames whose targets differ in names or shapes, or an aim target's axis or kind.
     """
     if not isinstance(skeleton, Skeleton):
         raise KinematicsError(f"solve_ik_batch: expected a Skeleton, got {type(skeleton).__name__}")
@@ -474,12 +543,12 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
         if key not in _OPTION_NAMES:
             raise UnknownNameError("IK option", key, _OPTION_NAMES)
     opts = IKOptions(**options)  # type: ignore[arg-type]
-    names, arrays, F = _stack_targets(skeleton, targets_per_frame)
+    names, arrays, F, aims = _stack_targets(skeleton, targets_per_frame)
     q_start = skeleton.rest.copy() if q0 is None else skeleton.clip(skeleton.check_q(q0, "q0"))
-    bp = _BatchProblem(skeleton, names, arrays, opts, q_start)
+    bp = _BatchProblem(skeleton, names, arrays, opts, q_start, aims)
 
-    def frame_targets(i: int) -> dict[str, np.ndarray]:
-        return {n: arrays[n][i] for n in names}
+    def frame_targets(i: int) -> dict[str, np.ndarray | Aim]:
+        return {n: (_aim(aims[n], arrays[n][i]) if n in aims else arrays[n][i]) for n in names}
 
     kern = _kernel_for(opts.backend)
     clip = _Clip(skeleton, bp, opts, options, frame_targets, names, F, kern)
@@ -493,7 +562,7 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
         if not n:
             break
     return BatchIKResult(q=clip.q, converged=clip.conv, position_error=clip.perr.max(axis=1),
-                         orientation_error=clip.oerr.max(axis=1) if bp.n_pose else np.zeros(F),
+                         orientation_error=clip.oerr.max(axis=1) if bp.n_orient else np.zeros(F),
                          iterations=clip.iters, fallbacks=fallbacks, dof_names=skeleton.dof_tuple,
                          smoothed=smoothed)
 

@@ -250,11 +250,78 @@ def test_bad_aim_targets_in_solve_ik_name_the_target_and_the_accepted_kinds() ->
         solve_ik(sk, {"eye": np.zeros(6)})
     with pytest.raises(KinematicsError, match=r"target 'eye': not numeric: 'up'; expected .* or an Aim"):
         solve_ik(sk, {"eye": "up"})
-    with pytest.raises(KinematicsError, match=r"target 'eye': solve_ik_batch takes positions .* not aim "
-                                              r"targets \(Aim\); solve aim targets frame by frame with solve_ik"):
-        solve_ik_batch(sk, [{"eye": Aim((1, 0, 0), direction=(0, 1, 0))}] * 3)
-    with pytest.raises(KinematicsError, match=r"target 'eye': solve_ik_batch takes positions"):
-        solve_ik_batch(sk, {"eye": [Aim((1, 0, 0), direction=(0, 1, 0))] * 3})
+
+
+def _aim_clip(sk, frames: int = 90):
+    """The Panda's wrist (joint7) on a smooth path and its hand's z axis at a point 0.5 m along it, from FK."""
+    from test_kin_ik_batch import smooth_clip
+    Q = smooth_clip(sk, frames, seed=3, amp=0.4)
+    out = []
+    for q in Q:
+        F = sk.fk(q)
+        out.append({"joint7": F["joint7"][:3, 3].copy(),
+                    "hand": Aim((0, 0, 1), point=F["hand"][:3, 3] + 0.5 * F["hand"][:3, 2])})
+    return Q, out
+
+
+@pytest.mark.parametrize("backend", PATHS)
+def test_solve_ik_batch_takes_aim_targets(backend: str) -> None:
+    if backend == "numba":
+        pytest.importorskip("numba")
+    sk = panda_arm()
+    Q, frames = _aim_clip(sk)
+    res = solve_ik_batch(sk, frames, q0=Q[0], backend=backend)
+    assert res.all_converged and res.fallbacks <= 2
+    for q, tg in zip(res.q, frames):
+        T = sk.frame(q, "hand")
+        assert np.linalg.norm(sk.frame(q, "joint7")[:3, 3] - tg["joint7"]) <= 1e-4
+        assert aim_angle(T[:3, :3], T[:3, 3], tg["hand"]) <= 1e-3
+    assert np.all(res.orientation_error <= 1e-3) and np.all(res.orientation_error > 0)
+    # the mapping layout: one Aim per frame
+    again = solve_ik_batch(sk, {"joint7": [f["joint7"] for f in frames], "hand": [f["hand"] for f in frames]},
+                           q0=Q[0], backend=backend)
+    np.testing.assert_allclose(again.q, res.q, atol=1e-12)
+
+
+def test_the_batched_aim_jacobian_and_residual_equal_solve_iks() -> None:
+    """The numpy path's vectorised loop (residuals and Jacobians of many frames at once) against solve_ik's
+    per-frame reference, on random states of the clip's frames."""
+    from puppet.kinematics.batch import _Batch, _BatchProblem, _stack_targets
+    from puppet.kinematics.chain import forward_batch
+    sk = panda_arm()
+    Q, frames = _aim_clip(sk, 12)
+    opts = IKOptions()
+    names, arrays, F, aims = _stack_targets(sk, frames)
+    bp = _BatchProblem(sk, names, arrays, opts, sk.rest, aims)
+    batch = _Batch(bp, opts)
+    rng = np.random.default_rng(1)
+    states = np.stack([random_q(sk, rng) for _ in range(F)])[:, bp.dofs]
+    W = forward_batch(bp.chain, batch.state(states))
+    idx = np.arange(F)
+    e, cost, perr, oerr = batch.residual(W, idx)
+    J = batch.jacobian(W, idx)
+    for i in range(F):
+        ref = _solver(sk, frames[i], sk.rest)
+        Wi = ref.forward(states[i])
+        e_ref, cost_ref, perr_ref, oerr_ref = ref.residual(Wi)
+        np.testing.assert_allclose(e[i], e_ref, atol=1e-12)
+        np.testing.assert_allclose(oerr[i], oerr_ref, atol=1e-12)
+        np.testing.assert_allclose(J[i], ref.jacobian(Wi), atol=1e-12)
+
+
+def test_bad_aim_clips_are_refused() -> None:
+    sk = _gimbal()
+    up, side = Aim((1, 0, 0), direction=(0, 0, 1)), Aim((0, 1, 0), direction=(0, 0, 1))
+    with pytest.raises(KinematicsError, match=r"target 'eye': frame 1 changes the aim's axis or its kind"):
+        solve_ik_batch(sk, [{"eye": up}, {"eye": side}])
+    with pytest.raises(KinematicsError, match=r"target 'eye': frame 1 changes the aim's axis or its kind"):
+        solve_ik_batch(sk, [{"eye": up}, {"eye": Aim((1, 0, 0), point=(0, 0, 1))}])
+    with pytest.raises(KinematicsError, match=r"target 'eye': frame 1 is not an Aim, frame 0 is"):
+        solve_ik_batch(sk, [{"eye": up}, {"eye": np.zeros(3)}])
+    with pytest.raises(KinematicsError, match=r"target 'eye': frame 0 is not an Aim, a later frame is"):
+        solve_ik_batch(sk, {"eye": [np.zeros(3), up]})
+    with pytest.raises(KinematicsError, match=r"target 'eye': one Aim for the whole clip; give one per frame"):
+        solve_ik_batch(sk, {"eye": up})
 
 
 def test_an_aim_moved_only_by_locked_dofs_is_reported_unconverged() -> None:
