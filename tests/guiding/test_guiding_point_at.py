@@ -84,3 +84,12 @@ def test_a_point_out_of_reach_is_reported_not_hidden(head, write_script) -> None
     assert last.ik is not None and not last.ik.converged
     tilt = head.skeleton.index("neck.tilt")
     assert last.q[tilt] == pytest.approx(head.skeleton.lower[tilt])
+
+
+def test_a_point_on_the_effector_holds_its_direction(head, write_script) -> None:
+    nose = head.skeleton.frame(head.rest(), "nose")[:3, 3].tolist()
+    path = write_script("rig: {rigs}/animatronic_head.yaml\nduration: 0.5\ntracks:\n"
+                        f"  - {{name: p, point_at: {{effector: nose, point: {nose}}}}}\n")
+    frames = Player(compile_script(load_script(path), head), head.skeleton, head.rest()).frames()
+    assert all(f.ik is not None and f.ik.converged for f in frames)
+    np.testing.assert_allclose(frames[-1].q, head.rest(), atol=1e-9)
