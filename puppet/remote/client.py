@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from puppet.errors import ConfigError, RemoteError, SafetyError
 from puppet.remote import wire
+from puppet.remote.state import DaemonState, PublishedState
 from puppet.runtime.reports import CommandReport, SessionFaults, StreamStats
 from puppet.safety import check_finite, limits_from_rig
 
@@ -26,6 +27,8 @@ if TYPE_CHECKING:
 
 #: how long a quick query may take before the daemon counts as unreachable [s]
 QUERY_TIMEOUT = 10.0
+#: a stream query that ended without a reply
+_NO_REPLY = object()
 
 
 def parse_port(port: str) -> tuple[str, list[str]]:
@@ -56,20 +59,27 @@ class Remote:
 
     def collect(self, handler: Any, op: str, timeout: float) -> Any:
         for reply in handler:
-            if reply.ok is None:
-                why = reply.err.payload.to_bytes().decode(errors="replace")
-                raise RemoteError(f"daemon {self.name!r}: {op}: no answer ({why}, timeout {timeout:g} s)")
-            msg = wire.decode(reply.ok.payload.to_bytes(), f"reply of daemon {self.name!r}")
-            if msg.get("ok"):
-                return msg.get("result")
-            raise wire.error_from_wire(msg.get("error") or {}, self.name)
+            return self.result(reply, op, timeout)
         raise RemoteError(f"daemon {self.name!r} is not reachable ({op}): is `puppet serve ... --name {self.name}` "
                           "running, and is this client connected to it (--connect / $PUPPET_ZENOH_CONNECT)?")
 
 
+    def result(self, reply: Any, op: str, timeout: float = QUERY_TIMEOUT) -> Any:
+        """One reply's result; the daemon's error raised as its own class."""
+        if reply.ok is None:
+            why = reply.err.payload.to_bytes().decode(errors="replace")
+            raise RemoteError(f"daemon {self.name!r}: {op}: no answer ({why}, timeout {timeout:g} s)")
+        msg = wire.decode(reply.ok.payload.to_bytes(), f"reply of daemon {self.name!r}")
+        if msg.get("ok"):
+            return msg.get("result")
+        raise wire.error_from_wire(msg.get("error") or {}, self.name)
+
+
 class RemoteSafety:
     """The daemon's safety layer as seen from a client (``RemoteLiveRig.safety``): each read is one query, so
-    it is as fresh as the daemon's last frame. Reads only: the safety layer stays on the daemon."""
+    it is exact (it sees this client's own ``estop`` at once) — ~0.5-1 ms on loopback. A loop that looks at
+    it every frame reads ``RemoteLiveRig.published()`` instead (no query). Reads only: the safety layer
+    stays on the daemon."""
 
     def __init__(self, remote: Remote) -> None:
         self._remote = remote
@@ -120,6 +130,7 @@ class RemoteLiveRig:
         self.buses: dict[str, Any] = {}
         self.virtual = False
         self.limits = limits_from_rig(rig)
+        self.state = PublishedState(session, name)
         self.faults = RemoteFaults(self.remote)
         self.safety = RemoteSafety(self.remote)
         self.errors: dict[str, str] = {}
@@ -129,7 +140,12 @@ class RemoteLiveRig:
         self._t0 = time.monotonic()
         self._seq = 0
         self._pub = session.declare_publisher(wire.key(name, "target"))
-        hello = self._hello()
+        try:
+            hello = self._hello()
+        except BaseException:
+            self.state.close()
+            self._pub.undeclare()
+            raise
         self.diagnostics: list[str] = list(hello.get("diagnostics", []))
         self.daemon = hello
 
@@ -147,6 +163,12 @@ class RemoteLiveRig:
             raise ConfigError(str(self.rig.path), "servos", f"daemon {self.name!r} serves rig {hello.get('rig')!r} "
                               f"with servo DoFs {hello.get('servos')}, not this rig's", sorted(self.rig.servos))
         return dict(hello)
+
+    def published(self, max_age: float | None = None) -> DaemonState | None:
+        """The daemon's newest published state (safety, alarms, torque, status, positions), read without a
+        query; ``None`` when none arrived within ``max_age`` [s] (default ``STATE_MAX_AGE``): unknown, not
+        an old value. A few ms behind a query (one frame): the e-stop's own state reads ``safety.engaged``."""
+        return self.state.latest(max_age)
 
     # ------------------------------------------------------------------ clock
     def now(self) -> float:
@@ -282,19 +304,17 @@ class RemoteLiveRig:
         sid = uuid.uuid4().hex[:12]
         frames: queue.Queue[dict[str, Any]] = queue.Queue()
 
-        def on_state(sample: Any) -> None:
-            try:
-                msg = wire.decode(sample.payload.to_bytes(), "state")
-            except RemoteError:
-                return
+        def on_state(msg: dict[str, Any]) -> None:
             if msg.get("stream") == sid and msg.get("report") is not None:
                 frames.put(msg)
 
-        sub = self.session.declare_subscriber(wire.key(self.name, "state"), on_state) if on_frame else None
+        if on_frame is not None:
+            self.state.add_listener(on_state)
         pending = self.remote.send("stream", 7 * 24 * 3600.0, stream=sid, rate=float(rate), read_back=read_back,
                                    recover=recover)
         period = 1.0 / float(rate)
         stats: StreamStats | None = None
+        early: Any = None          # the daemon's reply, when it ended the stream before the source did
         try:
             t_start = self.now()
             k = 0
@@ -308,19 +328,34 @@ class RemoteLiveRig:
                 self.publish_target(self._targets(q), stream=sid)
                 if on_frame is not None:
                     self._drain(frames, on_frame)
+                try:                              # e-stop, a fault, the daemon stopping, another client's motion
+                    early = pending.try_recv()
+                except Exception:  # noqa: BLE001 - zenoh: the query ended with no reply (daemon gone)
+                    early = _NO_REPLY
+                if early is not None:
+                    break
                 k += 1
                 if self.now() > t_start + k * period:
                     t_start = self.now() - k * period
         finally:
             try:
-                self.remote.ask("stream_end", stream=sid)
-                stats = wire.stats_from_wire(self.remote.collect(pending, "stream", QUERY_TIMEOUT))
+                if early is _NO_REPLY:
+                    raise RemoteError(f"daemon {self.name!r} is not reachable: it stopped answering this stream "
+                                      "(gone, or the network went away); its deadman holds the rig")
+                if early is None:
+                    self.remote.ask("stream_end", stream=sid)
+                    stats = wire.stats_from_wire(self.remote.collect(pending, "stream", QUERY_TIMEOUT))
+                else:
+                    stats = wire.stats_from_wire(self.remote.result(early, "stream"))
             finally:
-                if sub is not None:
+                if on_frame is not None:
                     time.sleep(0.01)
                     self._drain(frames, on_frame)
-                    sub.undeclare()
+                    self.state.remove_listener(on_state)
         self.last_positions.update(stats.positions)
+        if early is not None:
+            raise RemoteError(f"daemon {self.name!r} ended this stream after {stats.frames} frames, before its "
+                              "source did: the daemon is stopping, or another client's motion took the rig")
         return stats
 
     def _drain(self, frames: "queue.Queue[dict[str, Any]]", on_frame: Any) -> None:
@@ -347,6 +382,7 @@ class RemoteLiveRig:
             self._final_problems = [f"daemon {self.name!r} unreachable at close"]
         self._closed = True
         try:
+            self.state.close()
             self._pub.undeclare()
         finally:
             if self._own:

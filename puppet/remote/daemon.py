@@ -3,7 +3,8 @@ the host that owns the servos) and serves it over Zenoh:
 
 * ``puppet/NAME/state`` — published every frame: the frame's goals/ticks, present positions, what the safety
   layer changed, e-stop/torque/deadman flags, the measured frame rate and (refreshed every
-  ``STATUS_PERIOD``) temperatures, voltages and hardware errors;
+  ``STATUS_PERIOD``) temperatures, voltages, hardware errors and each servo's torque; a client reads its
+  safety state, alarms and torque from it without a query (``RemoteLiveRig.published``);
 * ``puppet/NAME/target`` — streamed targets (joints and effectors; IK runs here), followed while fresh;
 * ``puppet/NAME/cmd`` — queries (pose, move_to, torque, estop, release, status, run/stop a script, ...);
 * ``puppet/NAME/alive`` — a liveliness token.
@@ -306,16 +307,24 @@ class RigDaemon:
         return not (live.safety.engaged or live._limp or live.closed)
 
     def _paused(self) -> None:
-        """E-stop engaged or torque off: no goal goes out; state is still published, queries still answered."""
+        """E-stop engaged or torque off: no goal goes out; state (positions, status, torque) is still published
+        at the daemon's rate, and a query is taken up as soon as it arrives (not at the next tick)."""
         self._mode = "estop" if self.live.safety.engaged else "limp"
         period = 1.0 / self.rate
+        due = time.monotonic()
         while not self._stopping.is_set() and self._jobs.empty() and not self._can_stream():
-            try:
-                positions = self.live.read_positions(strict=False)
-            except PuppetError:
-                positions = {}
-            self._publish(None, positions)
-            time.sleep(period)
+            now = time.monotonic()
+            if now >= due:
+                due = max(due + period, now)
+                self._refresh_status()
+                try:
+                    positions = self.live.read_positions(strict=False)
+                except PuppetError:
+                    positions = {}
+                self._publish(None, positions)
+            with self._target_lock:               # a new job notifies it (as it does a waiting stream)
+                if self._jobs.empty() and not self._stopping.is_set():
+                    self._new_target.wait(max(0.0, due - time.monotonic()))
 
     def _do(self, job: Job) -> None:
         try:
@@ -373,8 +382,22 @@ class RigDaemon:
         except PuppetError as exc:
             self._status = {"error": str(exc)}
             return
-        self._status = {d: {k: v.get(k) for k in ("temperature", "voltage", "load", "error")}
-                        for d, v in st.items()}
+        torque = self._read_torque()
+        self._status = {d: {**{k: v.get(k) for k in ("temperature", "voltage", "load", "error")},
+                            "torque": torque.get(d)} for d, v in st.items()}
+
+    def _read_torque(self) -> dict[str, bool]:
+        """DoF -> Torque Enable as the servo reports it: one group read per bus (a read: no goal, no state
+        change). A bus whose read fails is left out (its DoFs: unknown)."""
+        out: dict[str, bool] = {}
+        for bus_name, bus in self.live.buses.items():
+            ids = {s.id: s.dof for s in self.live.rig.servos_on(bus_name)}
+            try:
+                res = bus.sync_read("torque_enable", list(ids))
+            except PuppetError:
+                continue
+            out.update({ids[sid]: bool(v) for sid, v in res.values.items() if sid in ids})
+        return out
 
     def _publish(self, report: CommandReport | None, positions: Mapping[str, float]) -> None:
         wall = time.time()
@@ -389,6 +412,7 @@ class RigDaemon:
             "stream": self._stream_id, "run": self._run.id if self._run else None,
             "report": None if report is None else wire.report_to_wire(report),
             "positions": dict(positions), "estop": self.live.safety.engaged, "torque": not self.live._limp,
+            "ramping": self.live.safety.ramping, "alarms": dict(self.live.faults.alarms),
             "deadman": self._deadman, "deadman_trips": self.deadman_trips,
             "target_seq": self._target_seq_used, "target_sent": self._target_sent_used,
             "rate": round(self._frame_rate, 2), "status": self._status,

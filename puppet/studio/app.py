@@ -394,8 +394,10 @@ class Studio:
             who = "you hold control" if mine else ("read-only: another tab holds control" if holder is not None
                                                     else "read-only: nobody holds control (press Take control)")
             state = {"streaming": "running", "estop": "**EMERGENCY STOP engaged**", "limp": "torque off (limp)",
-                     "error": f"error: {snap.error}", "stopped": "stopped"}.get(snap.state, snap.state)
-            p.status_line.content = (f"**{self.rig.name}** — {state} — {who}  \n"
+                     "error": f"error: {snap.error}", "stopped": "stopped",
+                     "unknown": "**rig state unknown** (nothing sent)"}.get(snap.state, snap.state)
+            link = f" — {snap.link}" if snap.link else ""
+            p.status_line.content = (f"**{self.rig.name}** — {state} — {who}{link}  \n"
                                      f"bus {snap.rate:.1f} Hz (target {snap.rate_target:g}), "
                                      f"{snap.late_frames} late frames, {snap.deadline_misses} deadline misses")
             if snap.targets_version != p.seen_version:

@@ -6,8 +6,11 @@ handles, the script panel — only *sets targets* here (thread-safe methods that
 the next frame picks them up. The one exception is the emergency stop, which calls ``LiveRig.estop``
 directly (built to be called from another thread: the frame on its way finishes, then the hold goes out).
 
-Modes of the loop: streaming (hold the targets, or play a script), or idle (e-stop engaged or torque off:
-no goal is sent, positions are still read so the view follows a puppet moved by hand).
+Modes of the loop: streaming (hold the targets, or play a script), or idle (e-stop engaged, torque off, or
+— on a remote rig — the daemon's state unknown: no goal is sent, positions are still read so the view
+follows a puppet moved by hand). What it reads about the rig each frame (e-stop, ramp, alarms) and every
+second (status, torque) comes from ``readings`` (``puppet/studio/readings.py``): on a remote rig, the
+daemon's published state, so a frame makes no Zenoh query.
 
 Units: joint values [rad or m], times [s] on the runtime's clock.
 """
@@ -34,6 +37,7 @@ from puppet.motion.runner import start_q
 from puppet.motion.timeline import Timeline
 from puppet.rig.model import Rig
 from puppet.safety import check_finite
+from puppet.studio.readings import readings_for
 
 log = logging.getLogger("puppet.studio")
 
@@ -72,7 +76,8 @@ class Snapshot:
         goals: DoF -> goal the safety layer last sent [rad or m].
         targets: DoF -> what the sources ask [rad or m].
         targets_version: increases when the targets change from something other than a slider.
-        state: ``streaming``, ``estop``, ``limp``, ``error`` or ``stopped``.
+        state: ``streaming``, ``estop``, ``limp``, ``unknown`` (remote rig: no daemon state), ``error`` or
+            ``stopped``.
         script: the script panel's state (None when no script is loaded).
         status: DoF -> status fields (see ``LiveRig.status``) plus ``torque`` (bool or None).
         alarms: DoF -> alarm text (hardware error, status alarm, missing servo).
@@ -82,6 +87,7 @@ class Snapshot:
         keyframes: keyframes recorded; record_path: the script file they are written to.
         error: the last failure, or "".
         read_at: runtime time of the newest position read [s].
+        link: how fresh the rig's state is ("" for a local rig; a remote one: the daemon's state age).
     """
 
     present: dict[str, float]
@@ -101,6 +107,7 @@ class Snapshot:
     error: str
     read_at: float
     rate_target: float = 0.0
+    link: str = ""
 
 
 @dataclass
@@ -127,10 +134,12 @@ class ControlLoop:
         rate: frame rate [Hz] (capped by what the buses carry, ``LiveRig.rate_limit``).
         record_dir: folder for keyframe scripts; keyframe_spacing: time between recorded keyframes [s].
         on_frame: called in the loop's thread after every frame and every idle read (for the view).
+        readings: where e-stop, ramp, alarms, status and torque are read (default ``readings_for(live)``).
     """
 
     def __init__(self, live: Any, rig: Rig, rate: float = 50.0, record_dir: str | Path = ".",
-                 keyframe_spacing: float = 1.0, on_frame: Callable[[], None] | None = None) -> None:
+                 keyframe_spacing: float = 1.0, on_frame: Callable[[], None] | None = None,
+                 readings: Any = None) -> None:
         if not (isinstance(rate, (int, float)) and math.isfinite(rate) and 1 <= rate <= 1000):
             raise ConfigError("--rate", str(rate), "must be a number of frames per second in 1..1000")
         if not (math.isfinite(keyframe_spacing) and keyframe_spacing > 0):
@@ -139,6 +148,7 @@ class ControlLoop:
         self.rate = float(rate)
         self.dofs = [d for d in rig.skeleton.dof_names if d in rig.servos]
         self.on_frame = on_frame
+        self.readings = readings if readings is not None else readings_for(live, rig)
         self._lock = threading.RLock()
         self._wake = threading.Event()
         self._quit = threading.Event()
@@ -313,7 +323,8 @@ class ControlLoop:
             return Snapshot(dict(self._present), dict(self._goals), dict(self._targets), self._targets_version,
                             self._state, script, {d: dict(v) for d, v in self._status.items()},
                             dict(self._alarms), rate, self._frames, self._late, self._deadline_misses,
-                            len(self._keys.samples), str(self._keys.path), self._error, self._read_at, self.rate)
+                            len(self._keys.samples), str(self._keys.path), self._error, self._read_at, self.rate,
+                            self.readings.link())
 
     # ================================================================== the loop's thread
     def start(self) -> None:
@@ -347,8 +358,12 @@ class ControlLoop:
             return
         while not self._quit.is_set():
             try:
-                if self.live.safety.engaged or self._estop_requested:
+                engaged = self.readings.engaged()
+                if engaged or self._estop_requested:
                     self._state = "estop"
+                    self._idle()
+                elif engaged is None:                 # remote rig, no daemon state: send nothing, show it
+                    self._state = "unknown"
                     self._idle()
                 elif self._limp:
                     self._state = "limp"
@@ -388,6 +403,8 @@ class ControlLoop:
                 self.live.release()               # re-arms every servo: torque on, ramping from where it is
                 self._estop_requested = False
                 self._limp = False
+            elif action == "release":             # released elsewhere (another client of a daemon)
+                self._estop_requested = False
             elif action == "torque_off":
                 with self._lock:
                     self._pause_script()
@@ -434,7 +451,7 @@ class ControlLoop:
             self._targets.update(q)
             near = all(abs(self._goals.get(d, math.inf) - self.live.limits[d].clamp(v)) < LEAD_IN_TOLERANCE
                        for d, v in q.items())
-            if near and not self.live.safety.ramping:
+            if near and self.readings.ramping() is False:
                 st.leading_in = False
             return
         t = st.t + dt * st.speed
@@ -474,7 +491,7 @@ class ControlLoop:
             self._frames += 1
             missing = {d: "no position read (not answering)" for d in self.dofs if d not in positions}
             missing.update({d: "goal withheld (absent or torque lost)" for d in getattr(report, "torque_lost", ())})
-            self._alarms = {**missing, **self.live.faults.alarms}
+            self._alarms = {**missing, **self.readings.alarms()}
         if now >= self._next_status:
             self._read_status()
         if self.on_frame is not None:
@@ -487,10 +504,12 @@ class ControlLoop:
             with self._lock:
                 if self._actions:
                     return
-            if self._state == "estop" and not self.live.safety.engaged:
+            if self._state == "estop" and self.readings.engaged() is False and not self._estop_requested:
+                return
+            if self._state == "unknown" and self.readings.engaged() is not None:
                 return
             t0 = time.monotonic()
-            pos = self.live.read_positions(strict=False)
+            pos = self.readings.idle_positions()
             now = self.live.now()
             with self._lock:
                 self._present.update(pos)
@@ -504,30 +523,12 @@ class ControlLoop:
 
     def _read_status(self) -> None:
         self._next_status = self.live.now() + STATUS_PERIOD
-        try:
-            status = self.live.status()
-        except PuppetError as exc:
-            status = {d: {"error": str(exc)} for d in self.dofs}
-        torque = self._read_torque()
-        for d, v in status.items():
-            v["torque"] = torque.get(d)
+        status = self.readings.status(self.dofs)
         with self._lock:
             self._status = status
             for d, v in status.items():
                 if v.get("error"):
                     self._alarms[d] = str(v["error"])
-
-    def _read_torque(self) -> dict[str, bool]:
-        """DoF -> torque on, one group read of Torque Enable per bus (a read: no goal, no state change)."""
-        out: dict[str, bool] = {}
-        for name, bus in self.live.buses.items():
-            ids = {s.id: s.dof for s in self.rig.servos_on(name)}
-            try:
-                res = bus.sync_read("torque_enable", list(ids))
-            except PuppetError:
-                continue
-            out.update({ids[sid]: bool(v) for sid, v in res.values.items()})
-        return out
 
     # ================================================================== helpers (lock held)
     def _need_script(self) -> _Script:

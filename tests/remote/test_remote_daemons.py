@@ -17,39 +17,13 @@ import pytest
 
 import puppet
 from puppet.errors import RemoteError
-from puppet.safety import MAX_STEP, limits_from_rig
+from puppet.safety import limits_from_rig
 
-from remote_helpers import REPO, RIGS, free_port
+from remote_helpers import REPO, RIGS, check_invariants, free_port, held_in_last
 
 pytestmark = pytest.mark.timeout(180)
 ARM3 = REPO / "tests" / "bus" / "rigs" / "arm3.yaml"
 HEAD = RIGS / "animatronic_head.yaml"
-
-
-def check_invariants(goals, rig):
-    """Every goal inside its DoF's tick limits and within the slew limit of the previous one (+1 tick)."""
-    limits = limits_from_rig(rig)
-    by_id = {s.id: limits[d] for d, s in rig.servos.items()}
-    last = {}
-    for t, sid, v in goals:
-        lim = by_id[sid]
-        assert lim.tick_lo <= v <= lim.tick_hi, (sid, v)
-        if sid in last:
-            t0, v0 = last[sid]
-            bound = lim.max_velocity * min(t - t0, MAX_STEP) * abs(lim.mapping.scale) + 1.0 + 1e-6
-            assert abs(v - v0) <= bound, (sid, t0, v0, t, v)
-        last[sid] = (t, v)
-    assert last, "no goal reached the servos"
-
-
-def held_in_last(goals, seconds):
-    """Per servo, the distinct goals of the last ``seconds`` of the log, and how many goal writes that was."""
-    end = goals[-1][0]
-    window = [(sid, v) for t, sid, v in goals if t >= end - seconds]
-    values = {}
-    for sid, v in window:
-        values.setdefault(sid, set()).add(v)
-    return values, len(window)
 
 
 def test_two_daemons_driven_from_one_client(daemon_proc):
