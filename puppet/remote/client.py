@@ -229,8 +229,20 @@ class RemoteLiveRig:
                 raise ConfigError("<move_to>", what, f"must be a finite number of seconds >= 0, got {v!r}")
         q = self._targets(q)
         wait = QUERY_TIMEOUT + 4 * (float(duration) + float(settle)) + 60.0
-        return wire.stats_from_wire(self.remote.ask("move_to", timeout=wait, q=q, duration=duration, rate=rate,
-                                                    settle=settle))
+        cid = uuid.uuid4().hex[:12]
+        try:
+            return wire.stats_from_wire(self.remote.ask("move_to", timeout=wait, q=q, duration=duration, rate=rate,
+                                                        settle=settle, _id=cid))
+        except BaseException:
+            self._halt(cid)                       # Ctrl-C, SIGTERM, an error: the motion stops, the rig holds
+            raise
+
+    def _halt(self, cid: str) -> None:
+        """Ask the daemon to end (or drop) this client's motion ``cid`` after its current frame."""
+        try:
+            self.remote.ask("halt", timeout=2.0, id=cid)
+        except Exception as exc:  # noqa: BLE001 - unreachable: the motion is bounded and ends by itself
+            self.errors["halt"] = f"could not halt the move on daemon {self.name!r}: {exc}"
 
     def pose(self, name: str) -> dict[str, float]:
         """The named pose as DoF -> value [rad or m] for the servo-driven DoFs."""

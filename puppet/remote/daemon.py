@@ -44,7 +44,7 @@ INLINE_OPS = {"status", "read", "write", "read_positions", "command", "hardware_
 #: operations that are motions of their own: they end an open-ended stream (the idle hold, a client stream)
 EXCLUSIVE_OPS = {"move_to", "torque", "release", "stream", "prepare", "run"}
 #: operations answered at once in the query's thread
-DIRECT_OPS = {"estop", "stream_end", "start", "stop", "result", "ping", "check_script", "safety"}
+DIRECT_OPS = {"estop", "stream_end", "start", "stop", "result", "ping", "check_script", "safety", "halt"}
 
 
 @dataclass
@@ -57,6 +57,7 @@ class Job:
     result: Any = None
     error: BaseException | None = None
     expires: float = math.inf          # the caller gives up then (daemon monotonic clock [s]): not run after it
+    cid: str | None = None             # the caller's id for it: ``halt`` {id} ends it (queued: dropped)
 
 
 @dataclass
@@ -115,6 +116,8 @@ class RigDaemon:
         self._new_target = threading.Condition(self._target_lock)
         self._stopping = threading.Event()
         self._end_stream: set[str] = set()
+        self._halted: set[str] = set()
+        self._current: Job | None = None
         self._stream_id: str | None = None
         self._mode = "idle"
         self._runs: dict[str, Run] = {}
@@ -201,7 +204,8 @@ class RigDaemon:
             elif op in INLINE_OPS or op in EXCLUSIVE_OPS:
                 if op in ("prepare", "run"):      # compile here: the worker keeps the frames going meanwhile
                     args["_timeline"] = self._timeline(args)
-                job = Job(op, args)
+                cid = args.pop("_id", None)
+                job = Job(op, args, cid=None if cid is None else str(cid))
                 if isinstance(msg.get("timeout"), (int, float)):
                     job.expires = time.monotonic() + float(msg["timeout"])
                 self._jobs.put(job)
@@ -245,6 +249,11 @@ class RigDaemon:
             return {"name": timeline.name, "duration": timeline.duration, "rate": timeline.rate}
         if op == "estop":
             self.live.estop(torque_off=bool(args.get("torque_off", False)))
+            return None
+        if op == "halt":                       # the caller of a motion gave up (Ctrl-C, SIGTERM, an exception)
+            self._halted.add(str(args["id"]))
+            with self._target_lock:
+                self._new_target.notify_all()
             return None
         if op == "stream_end":
             self._end_stream.add(str(args["stream"]))
@@ -327,15 +336,26 @@ class RigDaemon:
                     self._new_target.wait(max(0.0, due - time.monotonic()))
 
     def _do(self, job: Job) -> None:
+        outer, self._current = self._current, job
         try:
             if time.monotonic() > job.expires:    # its caller has given up: running it now would surprise
                 raise RemoteError(f"daemon {self.name!r}: {job.op} not run: it waited behind another motion "
                                   "longer than the caller's timeout")
+            if job.cid is not None and job.cid in self._halted:
+                raise RemoteError(f"daemon {self.name!r}: {job.op} not run: its caller halted it")
             job.result = self._execute(job.op, job.args)
         except BaseException as exc:  # noqa: BLE001 - handed back to the query's thread
             job.error = exc
         finally:
+            self._current = outer
+            if job.cid is not None:
+                self._halted.discard(job.cid)
             job.done.set()
+
+    def _halting(self) -> bool:
+        """The motion running now was halted by its caller: end it after this frame (the rig holds)."""
+        job = self._current
+        return job is not None and job.cid is not None and job.cid in self._halted
 
     def _run_inline(self) -> None:
         """Quick jobs between two frames; stops at the first job that is a motion of its own."""
@@ -359,7 +379,7 @@ class RigDaemon:
         """``LiveRig.stream`` with the daemon around each frame: quick queries between frames, the state
         published after each frame, and the stream ended when the daemon stops."""
         def src(t: float) -> Mapping[str, float] | None:
-            if self._stopping.is_set():
+            if self._stopping.is_set() or self._halting():
                 return None
             self._run_inline()
             self._refresh_status()

@@ -53,11 +53,18 @@ class Proc:
     def __init__(self, name, endpoint, log, proc, out):
         self.name, self.endpoint, self.log, self.proc, self.out = name, endpoint, log, proc, out
 
-    def goals(self):
-        """(t [s, simulator clock], servo id, tick) of every goal in the traffic log."""
+    def records(self):
+        """How many records the traffic log holds now (a mark for ``goals(since=...)``)."""
+        return len(Path(self.log).read_text().splitlines())
+
+    def goals(self, since=0):
+        """(t [s, simulator clock], servo id, tick) of every goal in the traffic log (after record ``since``)."""
         out = []
-        for line in Path(self.log).read_text().splitlines():
-            r = json.loads(line)
+        for line in Path(self.log).read_text().splitlines()[since:]:
+            try:
+                r = json.loads(line)
+            except ValueError:                # the line the daemon is writing right now
+                continue
             if r.get("register") == "goal_position" and r.get("values"):
                 out.extend((r["t"], int(sid), v) for sid, v in r["values"].items() if isinstance(v, int))
         return out

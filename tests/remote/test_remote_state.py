@@ -171,3 +171,22 @@ def test_a_client_stream_the_daemon_ends_raises_instead_of_streaming_into_the_vo
         th.join(timeout=5.0)
         assert isinstance(outcome[0], EmergencyStop)
         other.release()
+
+
+def test_a_query_to_a_limp_or_stopped_daemon_is_answered_at_once_not_at_its_next_tick(fs, served):
+    rig = load_rig(ARM3)
+    daemon, ep = served(rig, rate=4.0)                            # a 250 ms tick while paused
+    with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live:
+        for pause in (lambda: live.torque(False), lambda: (live.torque(True), live.estop())):
+            pause()
+            _wait(lambda: (s := live.published(max_age=2.0)) and s.mode in ("limp", "estop"), "paused", 5.0)
+            times = []
+            for _ in range(8):
+                time.sleep(0.037)                                 # at another phase of the tick each time
+                t0 = time.perf_counter()
+                live.read_positions()
+                times.append(time.perf_counter() - t0)
+            times.sort()
+            assert times[len(times) // 2] < 0.06, times          # waiting for the tick: ~125 ms median
+            assert (s := live.published(max_age=2.0)) and s.status, "state still published while paused"
+        live.release()
