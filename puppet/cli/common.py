@@ -40,7 +40,8 @@ def finish(live: Any, what: str, problems: list[str] | None = None, warnings: li
     line, status = verdict(found, warnings, what)
     if interrupted and not found:
         how = str(interrupted) if isinstance(interrupted, Terminated) else "interrupted"
-        line = f"puppet {what}: {how.upper()} (the exit sequence completed)"
+        note = getattr(live, "exit_note", "the exit sequence completed")     # a remote rig: the daemon holds it
+        line = f"puppet {what}: {how.upper()} ({note})"
         status = 128 + interrupted.signum if isinstance(interrupted, Terminated) else 130
     print(line, file=sys.stderr if status else sys.stdout, flush=True)
     return status

@@ -143,13 +143,14 @@ def cmd_follow(args: argparse.Namespace) -> int:
             print(f"leader {leader_rig.name} ({args.leader_port}, torque off: move it by hand) -> follower "
                   f"{follower_rig.name}: {len(fmap.links)} joint(s)"
                   + (f", {duration:g} s" if duration else ", Ctrl-C to stop"))
+        interrupted: bool | BaseException = False
         try:
             report = runner.run(duration=duration, rate=args.rate, hand=hand)
-        except KeyboardInterrupt:
-            report = None
+        except KeyboardInterrupt as exc:          # Ctrl-C, or SIGTERM/SIGHUP (Terminated: 128 + N)
+            report, interrupted = None, exc
     if report is not None:
         _print_follow(report, follower_rig)
-    return finish(follower, "follow", interrupted=report is None)
+    return finish(follower, "follow", interrupted=interrupted)
 
 
 def _print_follow(report, rig) -> None:
@@ -358,6 +359,7 @@ def cmd_live(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
 
     stats = None
+    interrupted: bool | BaseException = False
     with puppet.connect(rig, args.port, timing=args.timing, accept_servo_state=args.accept_servo_state) as live:
         for line in live.diagnostics:
             print(f"warning: {line}", file=sys.stderr)
@@ -368,9 +370,9 @@ def cmd_live(args: argparse.Namespace) -> int:
                   f"/puppet/pose NAME, /puppet/stop, /puppet/quit)", flush=True)
             try:
                 stats = run_live(live, commands, args.rate, duration=args.duration)
-            except KeyboardInterrupt:
-                pass
+            except KeyboardInterrupt as exc:      # Ctrl-C, or SIGTERM/SIGHUP (Terminated: 128 + N)
+                interrupted = exc
     if stats is not None:
         print(f"{commands.received} OSC message(s), {commands.ignored} ignored; {stats.frames} frames at "
               f"{stats.rate:.1f} Hz")
-    return finish(live, "live", interrupted=stats is None)
+    return finish(live, "live", interrupted=interrupted)

@@ -3,8 +3,8 @@
 ``LiveRig`` through its own safety layer; errors come back as the same ``PuppetError`` classes. ``stream``
 publishes the source's targets on ``puppet/NAME/target``; the daemon sends each one as it arrives.
 
-Differences from a local rig: ``close`` only disconnects (the daemon keeps the rig, holding; its exit
-sequence runs when the daemon stops); ``simulator`` is ``None``; a daemon that does not answer raises
+Differences from a local rig: ``close`` ends the session, not the rig (the daemon keeps it, holding; its
+exit sequence runs when the daemon stops; see ``close``); ``simulator`` is ``None``; a daemon that does not answer raises
 ``RemoteError``. Units as ``LiveRig``: [rad or m], [s] on this client's clock (``now``).
 """
 from __future__ import annotations
@@ -382,10 +382,18 @@ class RemoteLiveRig:
 
     # ------------------------------------------------------------------ outcome and exit
     _final_problems: list[str] = []
+    #: what an interrupted command's verdict says happened to the rig (no exit sequence runs here)
+    exit_note = "the daemon holds the rig"
 
     def close(self, exc: BaseException | None = None, run_exit: bool = True) -> None:
-        """Disconnect (idempotent). The daemon keeps the rig and holds it; its own exit sequence runs when
-        the daemon stops."""
+        """End this client's session (idempotent); the daemon keeps the rig, torque on.
+
+        By then this client's motions have ended on every exit path (``stream`` ends its stream on return,
+        exception, Ctrl-C or SIGTERM; an interrupted ``move_to`` is halted) and the daemon holds the last
+        goals. Targets sent with ``publish_target`` outside a stream are followed until they are
+        ``network.timeout_ms`` old; then the deadman applies (hold, or ramp to ``network.on_timeout``). The
+        rig's exit sequence runs only when the daemon stops. A client that vanishes without closing (killed,
+        network lost) is left to the deadman."""
         if self._closed:
             return
         try:

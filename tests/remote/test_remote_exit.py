@@ -1,0 +1,126 @@
+"""A client of a served rig that ends — Ctrl-C, SIGTERM, an exception, mid-motion — never makes the rig jump:
+its motion ends on the daemon after the current frame and the daemon holds where the rig is (torque on,
+frames still going), checked on the traffic log; the verdict says the daemon holds the rig."""
+from __future__ import annotations
+
+import _thread
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+import puppet
+from puppet.safety import limits_from_rig
+
+from remote_helpers import REPO, RIGS, check_invariants, free_port, held_in_last
+
+pytestmark = pytest.mark.timeout(180)
+ARM3 = REPO / "tests" / "bus" / "rigs" / "arm3.yaml"
+PLANAR = RIGS / "seed_planar.yaml"
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+
+def _wait(cond, what, timeout=20.0):
+    end = time.monotonic() + timeout
+    while not (value := cond()):
+        if time.monotonic() > end:
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.02)
+    return value
+
+
+def _sim_goals(sim, since=0):
+    return [(r["t"], int(k), v) for r in sim.log_records[since:] if r.get("register") == "goal_position"
+            and r.get("values") for k, v in r["values"].items() if isinstance(v, int)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_streaming_client_stopped_by_a_signal_leaves_the_rig_holding_where_it_is(daemon_proc, sig):
+    pytest.importorskip("pythonosc")
+    from puppet.puppeteering.osc import send
+    rig = puppet.load_rig(PLANAR)
+    d = daemon_proc(PLANAR, "planar")
+    lim = limits_from_rig(rig)["j1"]
+    start, aim = lim.to_ticks(0.0), lim.to_ticks(math.radians(150))
+    osc = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "puppet", "live", str(PLANAR), "--port",
+                             f"zenoh:planar@{d.endpoint}", "--osc", f"127.0.0.1:{osc}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=ENV)
+    try:
+        assert "listening for OSC" in proc.stdout.readline()
+        send("127.0.0.1", osc, "/puppet/joint/j1", 150.0)         # 1.7 s at the rig's 90 deg/s
+        _wait(lambda: any(s == 1 and abs(v - start) > 100 for _, s, v in d.goals()), "j1 on its way")
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == (130 if sig == signal.SIGINT else 128 + sig), err
+    assert "(the daemon holds the rig)" in err, err
+    mark = d.records()
+    time.sleep(0.8)
+    values, writes = held_in_last(d.goals(since=mark), 0.6)
+    assert all(len(v) == 1 for v in values.values()), values      # holding: one goal per servo
+    assert writes >= 3 * 15                                       # frames still going (Bus Watchdog fed)
+    held = next(iter(values[1]))
+    assert start + 100 < held < aim                               # stopped where it was: no jump to the aim
+    check_invariants(d.goals(), rig)                              # no step beyond the slew limit, ever
+    with puppet.connect(rig, f"zenoh:planar@{d.endpoint}") as live:
+        assert live.problems() == [] and live.published(max_age=2.0).torque
+
+
+def test_ctrl_c_during_a_remote_move_halts_it_and_the_rig_holds(fs, served):
+    rig = puppet.load_rig(ARM3)
+    daemon, ep = served(rig)
+    sim = daemon.live.simulator["main"]
+    lim = limits_from_rig(rig)["shoulder"]
+    with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live:
+        live.move_to({"shoulder": 0.0}, 0.3)
+        mark = len(sim.log_records)
+        timer = threading.Timer(0.6, _thread.interrupt_main, args=(signal.SIGINT,))
+        timer.start()
+        t0 = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            live.move_to({"shoulder": math.radians(80)}, 3.0)      # Ctrl-C 0.6 s into a 3 s move
+        assert time.monotonic() - t0 < 2.0
+        time.sleep(0.8)
+        goals = _sim_goals(sim, mark)
+        values, writes = held_in_last(goals, 0.5)
+        assert all(len(v) == 1 for v in values.values()), values
+        assert lim.to_ticks(0.0) < next(iter(values[1])) < lim.to_ticks(math.radians(40))   # halted early
+        assert live.published().mode == "idle" and live.problems() == []
+    check_invariants(_sim_goals(sim), rig)
+
+
+def test_an_exception_in_a_stream_or_a_with_block_leaves_the_rig_holding(fs, served):
+    rig = puppet.load_rig(ARM3)
+    daemon, ep = served(rig)
+    sim = daemon.live.simulator["main"]
+
+    def source(t):
+        if t > 0.5:
+            raise ValueError("the source broke")
+        return {"shoulder": 0.8 * math.sin(3 * t)}                # moving fast when it breaks
+    with pytest.raises(RuntimeError):
+        with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live:
+            with pytest.raises(ValueError, match="the source broke"):
+                live.stream(source, rate=50)
+            mark = len(sim.log_records)
+            time.sleep(0.6)
+            values, _ = held_in_last(_sim_goals(sim, mark), 0.5)
+            assert all(len(v) == 1 for v in values.values()), values
+            live.publish_target({"shoulder": -0.3})               # outside a stream: followed while fresh
+            raise RuntimeError("the client's own code broke")
+    assert live.closed
+    time.sleep(rig.network.timeout + 0.8)                         # the target went stale: the deadman holds
+    goals = _sim_goals(sim)
+    values, writes = held_in_last(goals, 0.5)
+    assert all(len(v) == 1 for v in values.values()) and writes >= 3 * 15
+    assert daemon.deadman_trips == 1
+    check_invariants(goals, rig)
