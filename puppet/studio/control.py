@@ -437,7 +437,7 @@ class ControlLoop:
         with self._lock:
             if self._quit.is_set() or self._actions or self._estop_requested:
                 return None
-            if self.readings.engaged() is None:    # a remote rig whose state stopped arriving: stop sending
+            if not self.readings.known():          # a remote rig whose state stopped arriving: stop sending
                 return None
             dt = 0.0 if self._last_stream_t is None else t - self._last_stream_t
             self._last_stream_t = t

@@ -22,6 +22,10 @@ class LocalReadings:
     def __init__(self, live: Any, rig: Any) -> None:
         self.live, self.rig = live, rig
 
+    def known(self) -> bool:
+        """Whether the rig's state is known now (a local rig: always; nothing is read)."""
+        return True
+
     def engaged(self) -> bool | None:
         """The e-stop is latched (None: unknown)."""
         return bool(self.live.safety.engaged)
@@ -72,6 +76,10 @@ class PublishedReadings:
 
     def __init__(self, live: Any) -> None:
         self.live = live
+
+    def known(self) -> bool:
+        """Whether a state message arrived within ``STATE_MAX_AGE``."""
+        return self.live.published() is not None
 
     def engaged(self) -> bool | None:
         st = self.live.published()
