@@ -4,8 +4,9 @@
 publishes the source's targets on ``puppet/NAME/target``; the daemon sends each one as it arrives.
 
 Differences from a local rig: ``close`` ends the session, not the rig (the daemon keeps it, holding; its
-exit sequence runs when the daemon stops; see ``close``); ``simulator`` is ``None``; a daemon that does not answer raises
-``RemoteError``. Units as ``LiveRig``: [rad or m], [s] on this client's clock (``now``).
+exit sequence runs when the daemon stops; see ``close``); ``simulator`` is ``None``; a daemon that does not
+answer raises ``RemoteError``; ``published()`` reads the daemon's state without a query. Units as
+``LiveRig``: [rad or m], [s] on this client's clock (``now``).
 """
 from __future__ import annotations
 
