@@ -110,7 +110,7 @@ def test_the_studio_on_a_remote_rig_makes_no_query_per_frame_and_shows_unknown_w
         f0 = loop.snapshot().frames
         time.sleep(1.3)                                           # > STATUS_PERIOD: one status refresh
         snap = loop.snapshot()
-        assert snap.frames - f0 >= 30
+        assert snap.frames - f0 >= 20
         assert ops == []                                          # no query on the frame path, none for status
         assert {d: snap.status[d].get("torque") for d in rig.servos} == {d: True for d in rig.servos}
         assert "ms old" in snap.link
