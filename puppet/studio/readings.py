@@ -5,7 +5,8 @@
   one group read of Torque Enable per bus.
 * ``PublishedReadings``: a remote rig (``zenoh:NAME``): everything comes from the daemon's newest state
   message (``RemoteLiveRig.published``), so the frame path makes no Zenoh query. With no state within
-  ``STATE_MAX_AGE`` every reading is unknown (``None``), and ``link`` says so.
+  ``STATE_MAX_AGE`` every reading is unknown (``None``), and ``link`` says so. A field an older daemon does
+  not publish (``ramping``, ``alarms``) is asked for by query instead.
 
 Units: joint values [rad or m].
 """
@@ -87,11 +88,15 @@ class PublishedReadings:
 
     def ramping(self) -> bool | None:
         st = self.live.published()
+        if st is not None and st.ramping is None:     # a daemon that does not publish it: ask (one query)
+            return bool(self.live.safety.ramping)
         return None if st is None else st.ramping
 
     def alarms(self) -> dict[str, str]:
         st = self.live.published()
-        return {} if st is None or st.alarms is None else dict(st.alarms)
+        if st is not None and st.alarms is None:      # a daemon that does not publish them: ask (one query)
+            return dict(self.live.faults.alarms)
+        return {} if st is None else dict(st.alarms or {})
 
     def idle_positions(self) -> dict[str, float]:
         st = self.live.published()

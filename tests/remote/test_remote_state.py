@@ -190,3 +190,41 @@ def test_a_query_to_a_limp_or_stopped_daemon_is_answered_at_once_not_at_its_next
             assert times[len(times) // 2] < 0.06, times          # waiting for the tick: ~125 ms median
             assert (s := live.published(max_age=2.0)) and s.status, "state still published while paused"
         live.release()
+
+
+def test_published_readings_ask_for_what_an_older_daemon_does_not_publish_and_say_unknown_when_stale():
+    from puppet.remote.state import DaemonState
+    from puppet.studio.readings import PublishedReadings
+
+    asked = []
+
+    class Safety:
+        @property
+        def ramping(self):
+            asked.append("ramping")
+            return True
+
+    class Faults:
+        @property
+        def alarms(self):
+            asked.append("alarms")
+            return {"j1": "overload"}
+
+    class Live:                                                   # a remote rig as the readings see it
+        name, safety, faults = "old", Safety(), Faults()
+        state = types.SimpleNamespace(age=lambda: 0.01)
+        current = None
+
+        def published(self):
+            return self.current
+    live = Live()
+    readings = PublishedReadings(live)
+    assert not readings.known() and readings.engaged() is None and readings.ramping() is None
+    assert readings.alarms() == {} and readings.status(["j1"]) == {"j1": {"torque": None}} and asked == []
+    live.current = DaemonState(3, time.monotonic(), "idle", False, None, True, None, {"j1": 0.1}, None,
+                               {"j1": {"temperature": 30}}, False)
+    assert readings.known() and readings.engaged() is False
+    assert readings.ramping() is True and readings.alarms() == {"j1": "overload"}
+    assert asked == ["ramping", "alarms"]                        # asked, not taken as "no alarm"
+    assert readings.status(["j1"]) == {"j1": {"temperature": 30, "torque": None}}   # torque unknown
+    assert readings.idle_positions() == {"j1": 0.1} and "ms old" in readings.link()
