@@ -168,8 +168,9 @@ class RemoteLiveRig:
     def published(self, max_age: float | None = None) -> DaemonState | None:
         """The daemon's newest published state (safety, alarms, torque, status, positions), read without a
         query; ``None`` when none arrived within ``max_age`` [s] (default ``STATE_MAX_AGE``): unknown, not
-        an old value. A few ms behind a query (one frame): the e-stop's own state reads ``safety.engaged``."""
-        return self.state.latest(max_age)
+        an old value. A few ms behind a query (one frame): the e-stop's own state reads ``safety.engaged``.
+        ``None`` once closed."""
+        return None if self._closed else self.state.latest(max_age)
 
     # ------------------------------------------------------------------ clock
     def now(self) -> float:
