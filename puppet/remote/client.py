@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from puppet.errors import ConfigError, RemoteError, SafetyError
 from puppet.remote import wire
-from puppet.remote.state import DaemonState, PublishedState
+from puppet.remote.state import STATE_MAX_AGE, DaemonState, PublishedState
 from puppet.runtime.reports import CommandReport, SessionFaults, StreamStats
 from puppet.safety import check_finite, limits_from_rig
 
@@ -149,6 +149,9 @@ class RemoteLiveRig:
             raise
         self.diagnostics: list[str] = list(hello.get("diagnostics", []))
         self.daemon = hello
+        rate = hello.get("rate")                  # a slow daemon (--rate 1) publishes slowly while it holds
+        if isinstance(rate, (int, float)) and rate > 0:
+            self.state.max_age = max(STATE_MAX_AGE, 3.0 / float(rate))
 
     def _hello(self) -> dict[str, Any]:
         deadline = time.monotonic() + 3.0
@@ -167,7 +170,8 @@ class RemoteLiveRig:
 
     def published(self, max_age: float | None = None) -> DaemonState | None:
         """The daemon's newest published state (safety, alarms, torque, status, positions), read without a
-        query; ``None`` when none arrived within ``max_age`` [s] (default ``STATE_MAX_AGE``): unknown, not
+        query; ``None`` when none arrived within ``max_age`` [s] (default ``STATE_MAX_AGE``, or three of the
+        daemon's frame periods if longer): unknown, not
         an old value. A few ms behind a query (one frame): the e-stop's own state reads ``safety.engaged``.
         ``None`` once closed."""
         return None if self._closed else self.state.latest(max_age)

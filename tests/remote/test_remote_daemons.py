@@ -286,7 +286,9 @@ def test_a_daemon_runs_a_script_it_is_sent_and_reports_it(fs, served):
         assert started["run"] == "r1" and started["duration"] > 4
         result = remote.ask("result", timeout=60, run="r1", wait=50)
         assert result["played"] and not result["stopped"] and result["problems"] == []
-        assert result["frames"] == round(started["duration"] * started["rate"]) + 1
+        expected = round(started["duration"] * started["rate"]) + 1
+        # every frame, unless the loaded machine made some late (the schedule then rebases: no catch-up burst)
+        assert result["frames"] == expected or 0 < result["frames"] < expected and result["deadline_misses"] > 0
         with pytest.raises(ScriptError, match=r"bad\.yaml:2: tracks: expected a list"):
             remote.ask("run", timeout=60, script="name: x\ntracks: 3\n", file="bad.yaml")
     sim = daemon.live.simulator["head"]
