@@ -17,7 +17,7 @@ import uuid
 from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any
 
-from puppet.errors import ConfigError, RemoteError, SafetyError
+from puppet.errors import ConfigError, PuppetError, RemoteError, SafetyError
 from puppet.remote import wire
 from puppet.remote.state import STATE_MAX_AGE, DaemonState, PublishedState
 from puppet.runtime.reports import CommandReport, SessionFaults, StreamStats
@@ -239,8 +239,12 @@ class RemoteLiveRig:
         try:
             return wire.stats_from_wire(self.remote.ask("move_to", timeout=wait, q=q, duration=duration, rate=rate,
                                                         settle=settle, _id=cid))
+        except PuppetError as exc:                # the daemon's answer: the move is over (unless none came)
+            if isinstance(exc, RemoteError):
+                self._halt(cid)
+            raise
         except BaseException:
-            self._halt(cid)                       # Ctrl-C, SIGTERM, an error: the motion stops, the rig holds
+            self._halt(cid)                       # Ctrl-C, SIGTERM, an error here: the move stops, the rig holds
             raise
 
     def _halt(self, cid: str) -> None:
