@@ -3,7 +3,8 @@ the host that owns the servos) and serves it over Zenoh:
 
 * ``puppet/NAME/state`` — published every frame: the frame's goals/ticks, present positions, what the safety
   layer changed, e-stop/torque/deadman flags, the measured frame rate and (refreshed every
-  ``STATUS_PERIOD``) temperatures, voltages and hardware errors;
+  ``STATUS_PERIOD``) temperatures, voltages, hardware errors and each servo's torque; a client reads its
+  safety state, alarms and torque from it without a query (``RemoteLiveRig.published``);
 * ``puppet/NAME/target`` — streamed targets (joints and effectors; IK runs here), followed while fresh;
 * ``puppet/NAME/cmd`` — queries (pose, move_to, torque, estop, release, status, run/stop a script, ...);
 * ``puppet/NAME/alive`` — a liveliness token.
@@ -43,7 +44,7 @@ INLINE_OPS = {"status", "read", "write", "read_positions", "command", "hardware_
 #: operations that are motions of their own: they end an open-ended stream (the idle hold, a client stream)
 EXCLUSIVE_OPS = {"move_to", "torque", "release", "stream", "prepare", "run"}
 #: operations answered at once in the query's thread
-DIRECT_OPS = {"estop", "stream_end", "start", "stop", "result", "ping", "check_script", "safety"}
+DIRECT_OPS = {"estop", "stream_end", "start", "stop", "result", "ping", "check_script", "safety", "halt"}
 
 
 @dataclass
@@ -56,6 +57,7 @@ class Job:
     result: Any = None
     error: BaseException | None = None
     expires: float = math.inf          # the caller gives up then (daemon monotonic clock [s]): not run after it
+    cid: str | None = None             # the caller's id for it: ``halt`` {id} ends it (queued: dropped)
 
 
 @dataclass
@@ -114,6 +116,8 @@ class RigDaemon:
         self._new_target = threading.Condition(self._target_lock)
         self._stopping = threading.Event()
         self._end_stream: set[str] = set()
+        self._halted: set[str] = set()
+        self._current: Job | None = None
         self._stream_id: str | None = None
         self._mode = "idle"
         self._runs: dict[str, Run] = {}
@@ -200,7 +204,8 @@ class RigDaemon:
             elif op in INLINE_OPS or op in EXCLUSIVE_OPS:
                 if op in ("prepare", "run"):      # compile here: the worker keeps the frames going meanwhile
                     args["_timeline"] = self._timeline(args)
-                job = Job(op, args)
+                cid = args.pop("_id", None)
+                job = Job(op, args, cid=None if cid is None else str(cid))
                 if isinstance(msg.get("timeout"), (int, float)):
                     job.expires = time.monotonic() + float(msg["timeout"])
                 self._jobs.put(job)
@@ -244,6 +249,11 @@ class RigDaemon:
             return {"name": timeline.name, "duration": timeline.duration, "rate": timeline.rate}
         if op == "estop":
             self.live.estop(torque_off=bool(args.get("torque_off", False)))
+            return None
+        if op == "halt":                       # the caller of a motion gave up (Ctrl-C, SIGTERM, an exception)
+            self._halted.add(str(args["id"]))
+            with self._target_lock:
+                self._new_target.notify_all()
             return None
         if op == "stream_end":
             self._end_stream.add(str(args["stream"]))
@@ -306,27 +316,46 @@ class RigDaemon:
         return not (live.safety.engaged or live._limp or live.closed)
 
     def _paused(self) -> None:
-        """E-stop engaged or torque off: no goal goes out; state is still published, queries still answered."""
+        """E-stop engaged or torque off: no goal goes out; state (positions, status, torque) is still published
+        at the daemon's rate, and a query is taken up as soon as it arrives (not at the next tick)."""
         self._mode = "estop" if self.live.safety.engaged else "limp"
         period = 1.0 / self.rate
+        due = time.monotonic()
         while not self._stopping.is_set() and self._jobs.empty() and not self._can_stream():
-            try:
-                positions = self.live.read_positions(strict=False)
-            except PuppetError:
-                positions = {}
-            self._publish(None, positions)
-            time.sleep(period)
+            now = time.monotonic()
+            if now >= due:
+                due = max(due + period, now)
+                self._refresh_status()
+                try:
+                    positions = self.live.read_positions(strict=False)
+                except PuppetError:
+                    positions = {}
+                self._publish(None, positions)
+            with self._target_lock:               # a new job notifies it (as it does a waiting stream)
+                if self._jobs.empty() and not self._stopping.is_set():
+                    self._new_target.wait(max(0.0, due - time.monotonic()))
 
     def _do(self, job: Job) -> None:
+        outer, self._current = self._current, job
         try:
             if time.monotonic() > job.expires:    # its caller has given up: running it now would surprise
                 raise RemoteError(f"daemon {self.name!r}: {job.op} not run: it waited behind another motion "
                                   "longer than the caller's timeout")
+            if job.cid is not None and job.cid in self._halted:
+                raise RemoteError(f"daemon {self.name!r}: {job.op} not run: its caller halted it")
             job.result = self._execute(job.op, job.args)
         except BaseException as exc:  # noqa: BLE001 - handed back to the query's thread
             job.error = exc
         finally:
+            self._current = outer
+            if job.cid is not None:
+                self._halted.discard(job.cid)
             job.done.set()
+
+    def _halting(self) -> bool:
+        """The motion running now was halted by its caller: end it after this frame (the rig holds)."""
+        job = self._current
+        return job is not None and job.cid is not None and job.cid in self._halted
 
     def _run_inline(self) -> None:
         """Quick jobs between two frames; stops at the first job that is a motion of its own."""
@@ -350,7 +379,7 @@ class RigDaemon:
         """``LiveRig.stream`` with the daemon around each frame: quick queries between frames, the state
         published after each frame, and the stream ended when the daemon stops."""
         def src(t: float) -> Mapping[str, float] | None:
-            if self._stopping.is_set():
+            if self._stopping.is_set() or self._halting():
                 return None
             self._run_inline()
             self._refresh_status()
@@ -373,8 +402,22 @@ class RigDaemon:
         except PuppetError as exc:
             self._status = {"error": str(exc)}
             return
-        self._status = {d: {k: v.get(k) for k in ("temperature", "voltage", "load", "error")}
-                        for d, v in st.items()}
+        torque = self._read_torque()
+        self._status = {d: {**{k: v.get(k) for k in ("temperature", "voltage", "load", "error")},
+                            "torque": torque.get(d)} for d, v in st.items()}
+
+    def _read_torque(self) -> dict[str, bool]:
+        """DoF -> Torque Enable as the servo reports it: one group read per bus (a read: no goal, no state
+        change). A bus whose read fails is left out (its DoFs: unknown)."""
+        out: dict[str, bool] = {}
+        for bus_name, bus in self.live.buses.items():
+            ids = {s.id: s.dof for s in self.live.rig.servos_on(bus_name)}
+            try:
+                res = bus.sync_read("torque_enable", list(ids))
+            except PuppetError:
+                continue
+            out.update({ids[sid]: bool(v) for sid, v in res.values.items() if sid in ids})
+        return out
 
     def _publish(self, report: CommandReport | None, positions: Mapping[str, float]) -> None:
         wall = time.time()
@@ -389,6 +432,7 @@ class RigDaemon:
             "stream": self._stream_id, "run": self._run.id if self._run else None,
             "report": None if report is None else wire.report_to_wire(report),
             "positions": dict(positions), "estop": self.live.safety.engaged, "torque": not self.live._limp,
+            "ramping": self.live.safety.ramping, "alarms": dict(self.live.faults.alarms),
             "deadman": self._deadman, "deadman_trips": self.deadman_trips,
             "target_seq": self._target_seq_used, "target_sent": self._target_sent_used,
             "rate": round(self._frame_rate, 2), "status": self._status,
