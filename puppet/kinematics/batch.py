@@ -26,6 +26,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -377,10 +378,13 @@ class _Clip:
         self.perr[i] = [res.residuals[n].position_error for n in self.names]
         self.oerr[i] = [res.residuals[n].orientation_error for n, p in zip(self.names, self.bp.pose) if p]
 
-    def run(self, order: np.ndarray, seeds: np.ndarray, chained: bool, stop: bool) -> int:
+    def run(self, order: np.ndarray, seeds: np.ndarray, chained: bool, stop: bool,
+            rest: np.ndarray | None = None, full: np.ndarray | None = None) -> int:
         """Solve frames ``order`` from ``seeds`` (full q, one per frame, or only the first when ``chained``:
         then each frame starts from the previous one's solution); with ``stop``, stop after the first frame
-        that does not converge. Returns how many frames of ``order`` were solved."""
+        that does not converge. ``rest``: the null space's rest of the solved DoFs (default the problem's);
+        ``full``: the chain state with the locked DoFs' values (default q0's). Returns how many frames of
+        ``order`` were solved."""
         bp, opts = self.bp, self.opts
         if self.kern is None:
             q = seeds[0]
@@ -396,7 +400,9 @@ class _Clip:
         kch, kst, ksv = bp.static.kdata
         self.q[order] = seeds[0] if chained else seeds              # locked DoFs and DoFs moving no target
         sq = np.minimum(np.maximum(np.ascontiguousarray(seeds[:, bp.dofs]), bp.lo), bp.hi)
-        done = self.kern.frames(*kch, *kst, *ksv, bp.rest, bp.P, bp.R, bp.wp, bp.wo, bp.full0.copy(),
+        rest = bp.rest if rest is None else rest
+        full = bp.full0.copy() if full is None else full
+        done = self.kern.frames(*kch, *kst, *ksv, rest, bp.P, bp.R, bp.wp, bp.wo, full,
                                 np.ascontiguousarray(order, dtype=np.int64), sq, chained, stop,
                                 int(opts.max_iterations), float(opts.position_tolerance),
                                 float(opts.orientation_tolerance), float(opts.null_space_gain), _NULL_FAR,
@@ -426,7 +432,8 @@ def _solve_compiled(clip: _Clip) -> int:
 
 
 def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, npt.ArrayLike]]
-                   | Mapping[str, npt.ArrayLike], q0: npt.ArrayLike | None = None,
+                   | Mapping[str, npt.ArrayLike], q0: npt.ArrayLike | None = None, *,
+                   rest_follows: npt.ArrayLike | None = None, smooth: bool = True,
                    **options: object) -> BatchIKResult:
     """Solve the same IK targets over many frames (a clip), vectorised across frames.
 
@@ -436,10 +443,21 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
             names in every frame, or ``{frame name: array}`` with (frames, 3) world positions [m] or
             (frames, 4, 4) world poses per target.
         q0: initial guess of frame 0 [rad or m] (default ``skeleton.rest``); locked DoFs and DoFs that
-            move none of the targets keep its (clipped) value in every frame.
+            move none of the targets keep its (clipped) value in every frame. Per frame, (frames, n): frame
+            i's locked DoFs and DoFs that move no target keep ``q0[i]`` (the solved DoFs start from frame
+            i - 1's solution, frame 0 from ``q0[0]``), in the per-frame mode of ``rest`` below.
         **options: those of ``solve_ik`` (``IKOptions``); ``max_iterations``, ``restarts`` and ``seed``
             apply to the ``solve_ik`` calls (frame 0 and the fallbacks); ``null_space_gain`` and ``rest``
-            only there too (the vectorised loop has no null-space term).
+            only there too (the vectorised loop has no null-space term). ``rest`` may also be per frame,
+            (frames, n) [rad or m]: then (and with ``rest_follows`` or a per-frame q0) every frame is one
+            ``solve_ik`` attempt warm-started from the previous frame's solution with that frame's rest
+            (the compiled kernel one frame per call; ``solve_ik`` with its restarts where the attempt
+            misses; on the numpy path ``solve_ik`` per frame): what a per-frame loop of ``solve_ik`` gives.
+        rest_follows: (frames, n) or (n,) booleans: where True, frame i's rest entry is frame i - 1's
+            solution plus ``rest[i]`` (an offset; for frame 0, q0 plus it), e.g. a null space that pulls
+            toward where the previous frame ended. The rest is clipped into the joint limits.
+        smooth: spread branch switches over the frames before them (``_smooth_switches``); False keeps
+            every frame as its warm-started solve left it.
 
     Returns:
         BatchIKResult (per-frame q, convergence and errors); q is always within the joint limits.
@@ -453,9 +471,17 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
     for key in options:
         if key not in _OPTION_NAMES:
             raise UnknownNameError("IK option", key, _OPTION_NAMES)
-    opts = IKOptions(**options)  # type: ignore[arg-type]
     names, arrays, F = _stack_targets(skeleton, targets_per_frame)
-    q_start = skeleton.rest.copy() if q0 is None else skeleton.clip(skeleton.check_q(q0, "q0"))
+    per_frame = _rest_rows(skeleton, options.get("rest"), rest_follows, F, np.ndim(q0) == 2)  # type: ignore
+    if per_frame is not None:
+        options = {k: v for k, v in options.items() if k != "rest"}
+    opts = IKOptions(**options)  # type: ignore[arg-type]
+    Q0 = None
+    if np.ndim(q0) == 2:                          # type: ignore[arg-type]
+        Q0 = _q0_rows(skeleton, q0, F)
+        q_start = Q0[0].copy()
+    else:
+        q_start = skeleton.rest.copy() if q0 is None else skeleton.clip(skeleton.check_q(q0, "q0"))
     bp = _BatchProblem(skeleton, names, arrays, opts, q_start)
 
     def frame_targets(i: int) -> dict[str, np.ndarray]:
@@ -464,10 +490,14 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
     kern = _kernel_for(opts.backend)
     clip = _Clip(skeleton, bp, opts, options, frame_targets, names, F, kern)
     clip.q[:] = q_start
-    clip.store(0, solve_ik(skeleton, frame_targets(0), q0=q_start, **options))  # type: ignore[arg-type]
-    fallbacks = _solve_compiled(clip) if kern is not None else _solve_levels(clip, _Batch(bp, opts))
+    if per_frame is not None:
+        fallbacks = _solve_rest_chain(clip, options, np.broadcast_to(q_start, (F, skeleton.n)) if Q0 is None
+                                      else Q0, *per_frame)
+    else:
+        clip.store(0, solve_ik(skeleton, frame_targets(0), q0=q_start, **options))  # type: ignore[arg-type]
+        fallbacks = _solve_compiled(clip) if kern is not None else _solve_levels(clip, _Batch(bp, opts))
     smoothed = 0
-    for _ in range(_SWITCH_PASSES):             # a second pass takes what the first left (a span cut short)
+    for _ in range(_SWITCH_PASSES if smooth else 0):   # a second pass takes what the first left
         n = _smooth_switches(clip)
         smoothed += n
         if not n:
@@ -476,6 +506,93 @@ def solve_ik_batch(skeleton: Skeleton, targets_per_frame: Sequence[Mapping[str, 
                          orientation_error=clip.oerr.max(axis=1) if bp.n_pose else np.zeros(F),
                          iterations=clip.iters, fallbacks=fallbacks, dof_names=skeleton.dof_tuple,
                          smoothed=smoothed)
+
+
+def _q0_rows(sk: Skeleton, q0: object, F: int) -> np.ndarray:
+    """Per-frame q0 rows (F, n), clipped into the limits."""
+    try:
+        Q = np.asarray(q0, dtype=float)
+    except (TypeError, ValueError):
+        raise KinematicsError("q0: expected numbers, (n,) or (frames, n)") from None
+    if Q.shape != (F, sk.n):
+        raise KinematicsError(f"q0: expected shape ({sk.n},) or ({F}, {sk.n}) (frames, DoFs), got {Q.shape}")
+    if not np.isfinite(Q).all():
+        raise KinematicsError("q0: contains NaN or inf")
+    return np.minimum(np.maximum(Q, sk.lower), sk.upper)
+
+
+def _rest_rows(sk: Skeleton, rest: object, follows: npt.ArrayLike | None, F: int, q0_rows: bool = False
+               ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per-frame rest rows (F, n) and follow flags (F, n), or None when the rest is one q and q0 too."""
+    if follows is None and not q0_rows and (rest is None or np.ndim(rest) < 2):  # type: ignore[arg-type]
+        return None
+    try:
+        R = np.asarray(sk.rest if rest is None else rest, dtype=float)
+    except (TypeError, ValueError):
+        raise KinematicsError("IK option rest: expected numbers, (n,) or (frames, n)") from None
+    if R.shape not in ((sk.n,), (F, sk.n)):
+        raise KinematicsError(f"IK option rest: expected shape ({sk.n},) or ({F}, {sk.n}) (frames, DoFs), "
+                              f"got {R.shape}")
+    if not np.isfinite(R).all():
+        raise KinematicsError("IK option rest: contains NaN or inf")
+    fl = np.zeros((F, sk.n), dtype=bool) if follows is None else np.asarray(follows)
+    if fl.dtype != np.bool_ or fl.shape not in ((sk.n,), (F, sk.n)):
+        raise KinematicsError(f"rest_follows: expected booleans of shape ({sk.n},) or ({F}, {sk.n}), "
+                              f"got {fl.dtype} {fl.shape}")
+    return np.broadcast_to(R, (F, sk.n)), np.broadcast_to(fl, (F, sk.n))
+
+
+def _solve_rest_chain(clip: _Clip, options: Mapping[str, object], Q0: np.ndarray, R: np.ndarray,
+                      follows: np.ndarray) -> int:
+    """Frame after frame with a rest (and q0) per frame: frame i starts from ``Q0[i]`` with the solved DoFs
+    at frame i - 1's solution (frame 0: ``Q0[0]``), one attempt (the compiled loop ``_kernel_rest``), then
+    ``solve_ik`` with its restarts where that attempt misses (frame 0 and the numpy path: ``solve_ik``
+    directly), as a per-frame loop of ``solve_ik`` does. Returns the fallbacks."""
+    sk, bp, opts = clip.sk, clip.bp, clip.opts
+    F = len(clip.q)
+
+    def rest_of(i: int) -> np.ndarray:
+        prev = Q0[0] if i == 0 else clip.q[i - 1]
+        return np.minimum(np.maximum(np.where(follows[i], prev + R[i], R[i]), sk.lower), sk.upper)
+
+    def seed_of(i: int) -> np.ndarray:
+        seed = Q0[i].copy()
+        if i:
+            seed[bp.dofs] = clip.q[i - 1, bp.dofs]
+        return seed
+
+    def by_solve_ik(i: int) -> None:
+        clip.store(i, solve_ik(sk, clip.frame_targets(i), q0=seed_of(i), rest=rest_of(i),
+                               **options))  # type: ignore[arg-type]
+
+    by_solve_ik(0)
+    if clip.kern is None:
+        for i in range(1, F):
+            by_solve_ik(i)
+        return 0
+    from puppet.kinematics import _kernel_rest
+    frames_rest: Any = _kernel_rest.frames_rest
+    kch, kst, ksv = bp.static.kdata
+    dofs, cdofs = bp.dofs, bp.chain.dofs
+    Rk = np.ascontiguousarray(R[:, dofs])
+    Fk = np.ascontiguousarray(follows[:, dofs])
+    FULL = np.ascontiguousarray(Q0[:, cdofs])
+    clip.q[1:] = Q0[1:]
+    fallbacks = 0
+    i = 1
+    while i < F:
+        seed = np.ascontiguousarray(clip.q[i - 1, dofs])
+        nxt = int(frames_rest(*kch, *kst, *ksv, Rk, Fk, bp.P, bp.R, bp.wp, bp.wo, FULL, i, seed,
+                              int(opts.max_iterations), float(opts.position_tolerance),
+                              float(opts.orientation_tolerance), float(opts.null_space_gain), _NULL_FAR,
+                              float(opts.max_step), float(opts.damping), clip._Q, clip.perr, clip.oerr,
+                              clip.iters, clip.conv))
+        clip.q[i:nxt, dofs] = clip._Q[i:nxt]
+        if not clip.conv[nxt - 1]:
+            fallbacks += 1
+            by_solve_ik(nxt - 1)
+        i = nxt
+    return fallbacks
 
 
 def _solve_levels(clip: _Clip, batch: _Batch) -> int:

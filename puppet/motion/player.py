@@ -8,8 +8,9 @@ of a redundant chain). Pure: no bus, no clock; the runner and the renderer both 
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -17,10 +18,20 @@ from puppet.kinematics import IKResult, Skeleton, solve_ik
 from puppet.kinematics.backend import warm_up
 from puppet.kinematics.transforms import make_transform
 from puppet.motion.chains import chain_dofs
-from puppet.motion.timeline import EffectorTarget, Timeline
+from puppet.motion.timeline import EffectorTarget, State, Timeline
 
 #: IK options used per frame unless the caller overrides them (warm start: no random restarts)
 FRAME_IK_OPTIONS: dict[str, Any] = {"restarts": 0, "max_iterations": 50}
+
+
+class Sampled(NamedTuple):
+    """What the tracks ask for at one instant: joint sets and offsets by DoF index [rad or m], effector
+    targets, and the DoFs IK must not move."""
+
+    sets: dict[int, float]
+    offsets: dict[int, float]
+    targets: dict[str, EffectorTarget]
+    locked: set[int]
 
 
 @dataclass
@@ -60,6 +71,8 @@ class Player:
         self._pose_cache: dict[str, np.ndarray] = {}
         self._sets: dict[int, float] = {}
         self._chains: dict[tuple[str, ...], np.ndarray] = {}
+        #: the per-frame IK call, ``solve_ik``'s signature (``puppet.motion.ahead`` puts batched frames here)
+        self.ik_solver: Callable[..., IKResult] = solve_ik
         if timeline.effectors:           # IK ahead: load the compiled IK kernel now, not in the first frame
             warm_up(str(self.ik_options.get("backend", "auto")))
 
@@ -88,13 +101,17 @@ class Player:
     # ----------------------------------------------------------------------------------------------
     def frame(self, t: float) -> Frame:
         """Evaluate the timeline at script time ``t`` [s] (not before the previous call's ``t``)."""
+        return self._finish(t, self._sample(t, self))
+
+    def _sample(self, t: float, state: State) -> Sampled:
+        """Sample every track at ``t`` [s] against ``state`` (the player, or a view of it)."""
         sets: dict[int, float] = {}
         offsets: dict[int, float] = {}
         targets: dict[str, EffectorTarget] = {}
         locked: set[int] = set()
         self._sets = sets
         for track in self.timeline.tracks:
-            out = track.sample(t, self)
+            out = track.sample(t, state)
             if out is None:
                 continue
             if out.effectors:
@@ -105,6 +122,11 @@ class Player:
             else:
                 sets.update(out.joints)
                 targets.update(out.effectors)
+        return Sampled(sets, offsets, targets, locked)
+
+    def _finish(self, t: float, sampled: Sampled) -> Frame:
+        """Layer one sampled instant onto the last frame, solve its IK (``ik_solver``) and make it the last."""
+        sets, offsets, targets, locked = sampled
         base = self.q_base.copy()
         for i, v in sets.items():
             base[i] = v
@@ -128,7 +150,7 @@ class Player:
                 q0[idx] = q[idx]
                 names = self.skeleton.dof_names
                 options["locked"] = (*options.get("locked", ()), *(names[i] for i in idx))
-            ik = solve_ik(self.skeleton, goals, q0, **options)
+            ik = self.ik_solver(self.skeleton, goals, q0, **options)
             q = ik.q.copy()
             base[chain] = q[chain]
             in_chain = set(chain.tolist())

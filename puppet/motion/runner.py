@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from puppet.motion.ahead import PlanStats, plan_frames, run_times
 from puppet.motion.player import Frame, Player
 from puppet.motion.timeline import Timeline
 from puppet.rig.model import Rig
@@ -51,6 +52,7 @@ class RunLog:
         wall_time: wall-clock duration of the script part [s].
         interrupted: Ctrl-C stopped it (``interrupt``: the exception, e.g. a SIGTERM the CLI raised).
         read_back, rate_limit: whether positions were read; highest frame rate the buses carry [Hz].
+        plan: what evaluating the frames ahead did (None when they were evaluated during the stream).
     """
 
     dofs: list[str]
@@ -72,6 +74,7 @@ class RunLog:
     interrupt: BaseException | None = None
     read_back: bool = True
     rate_limit: float = float("inf")
+    plan: PlanStats | None = None
 
     def array(self, name: str) -> np.ndarray:
         """``commanded``, ``goals`` or ``present`` as a (frames, dofs) array."""
@@ -97,7 +100,7 @@ def start_q(rig: Rig, present: Mapping[str, float]) -> np.ndarray:
 
 def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = True,
                  lead_in: bool = True, progress: Callable[[float, float], None] | None = None,
-                 ik_options: dict[str, Any] | None = None) -> RunLog:
+                 ik_options: dict[str, Any] | None = None, ahead: bool = True) -> RunLog:
     """Play ``timeline`` on ``live`` at ``timeline.rate`` [Hz] and return the log.
 
     Args:
@@ -109,6 +112,10 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
             script's timing is not bent by the start-up ramp.
         progress: called as ``progress(t, duration)`` [s] after each frame.
         ik_options: per-frame ``solve_ik`` options (default ``FRAME_IK_OPTIONS``).
+        ahead: a script with IK targets is evaluated whole before the stream starts (``plan_frames``: IK
+            of stretches of absolute targets in ``solve_ik_batch`` calls, the same frames as per frame),
+            and each stream time gets the frame of its slot on the grid; False evaluates each frame when
+            the stream asks for it (``Player.frame`` at the stream's time).
     """
     sk = rig.skeleton
     # the log's columns: every servo-driven DoF (mimic followers too, at their mimic value); the stream gets
@@ -120,7 +127,12 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
     log_cols = np.array([index_all[d] for d in dofs], dtype=int)
     log = RunLog(dofs, read_back=read_back, rate_limit=float(live.rate_limit(read_back)))
     player = Player(timeline, sk, start_q(rig, live.read_positions()), ik_options)
-    first = player.frame(0.0)
+    plan = None
+    if ahead and timeline.effectors:      # IK ahead: every frame before the start, stretches batched
+        rate = min(float(timeline.rate), log.rate_limit)
+        plan = plan_frames(player, run_times(timeline.duration, rate), rate)
+        log.plan = plan.stats
+    first = plan.frames[0] if plan is not None else player.frame(0.0)
     duration = timeline.duration
     pending: dict[str, Any] = {"frame": first, "done": False, "reuse": True}
 
@@ -140,7 +152,10 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
             if t >= duration - 1e-9:
                 t = duration
                 pending["done"] = True
-            fr = first if pending["reuse"] and t == 0.0 else player.frame(t)
+            if plan is not None:
+                fr = plan.at(t)
+            else:
+                fr = first if pending["reuse"] and t == 0.0 else player.frame(t)
             pending["reuse"] = False
             pending["frame"] = fr
             return as_goals(fr)
