@@ -140,6 +140,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar.close()
     stats = summarize(log, timeline, rig)
     print_summary(stats, rig)
+    if log.plan is not None:
+        p = log.plan
+        print(f"  IK ahead: {p.frames} frames evaluated before the start in {1000 * p.seconds:.0f} ms, "
+              f"{p.batched} of {p.ik_frames} IK frames in {p.batches} batch(es)")
     for line in audio_notes + report(voices):
         print(f"  {line}")
     if args.stats:

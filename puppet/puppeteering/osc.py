@@ -116,6 +116,14 @@ class OscCommands:
         self.stop_requested = False
         self.frames_since_stop = 0
 
+    def warm_up(self) -> float:
+        """Load the compiled IK kernel now (``puppet.kinematics.backend.warm_up``, this solver's backend
+        option) unless a custom ``solve`` was given; returns the seconds it took."""
+        if self._solve is not None:
+            return 0.0
+        from puppet.kinematics.backend import warm_up
+        return warm_up(str(self._ik_options.get("backend", "auto")))
+
     # -- state ---------------------------------------------------------------------------------------
     def targets(self) -> dict[str, float]:
         """Current targets of the DoFs that move servos (``rig.driven_dofs``) [rad or m]."""
@@ -303,8 +311,11 @@ def run_live(live: Any, commands: OscCommands, rate: float = 50.0, duration: flo
     ``/puppet/quit``, ``should_stop()`` or ``duration`` [s]; returns the ``StreamStats``.
 
     ``/puppet/stop`` freezes the targets at the goals last sent. ``on_frame(report, positions)`` is
-    passed to ``LiveRig.stream``.
+    passed to ``LiveRig.stream``. The compiled IK kernel is loaded first (``OscCommands.warm_up``), so an
+    effector message does not load (or compile) it while frames stream.
     """
+    commands.warm_up()
+
     def source(t: float) -> dict[str, float] | None:
         if commands.quit.is_set() or (duration is not None and t > duration + 1e-9):
             return None
