@@ -165,6 +165,10 @@ class _Stretch:
         self.lo_s, self.hi_s = sk.lower[sv], sk.upper[sv]
         self.Q0_fixed = np.minimum(np.maximum(Q0, sk.lower), sk.upper)[:, fx]
         self.R_s, self.follows_s = R[:, sv], follows[:, sv]
+        self.any_follow: np.ndarray = np.asarray(self.follows_s.any(axis=1))
+        # rows where no solved DoF follows: the rest as the batch clips it
+        self.R_fixed_s = np.minimum(np.maximum(np.where(self.any_follow[:, None], np.nan, self.R_s), self.lo_s),
+                                    self.hi_s)
         self.Q_s = self.res.q[:, sv]
 
     def take(self, row: int, goals: dict[str, Any], q0: np.ndarray, options: dict[str, Any]) -> IKResult | None:
@@ -175,20 +179,28 @@ class _Stretch:
             if list(goals) != self.names or tuple(options.get("locked", ())) != self.locked:
                 return None
             for n in self.names:
-                if not (goals[n] == self.arrays[n][row]).all():
+                if not _same(goals[n], self.arrays[n][row]):
                     return None
             prev = self.Q_s[row - 1]
-            if not ((q[sv] == prev).all() and (q[self.fixed] == self.Q0_fixed[row]).all()):
+            if not (_same(q[sv], prev) and _same(q[self.fixed], self.Q0_fixed[row])):
                 return None
-            Rr = self.R_s[row]
-            rest = np.minimum(np.maximum(np.where(self.follows_s[row], prev + Rr, Rr), self.lo_s), self.hi_s)
-            asked = np.minimum(np.maximum(np.asarray(options.get("rest"), dtype=float)[sv], self.lo_s), self.hi_s)
-            if not np.abs(asked - rest).max(initial=0.0) <= _REST_TOL:
+            asked = np.asarray(options.get("rest"), dtype=float)[sv]
+            if self.any_follow[row]:
+                Rr = self.R_s[row]
+                rest = np.minimum(np.maximum(np.where(self.follows_s[row], prev + Rr, Rr), self.lo_s), self.hi_s)
+                if not (_same(asked, rest) or np.abs(asked - rest).max(initial=0.0) <= _REST_TOL):
+                    return None
+            elif not _same(np.minimum(np.maximum(asked, self.lo_s), self.hi_s), self.R_fixed_s[row]):
                 return None
         q[sv] = self.Q_s[row]
         return IKResult(q=q, converged=bool(res.converged[row]), position_error=float(res.position_error[row]),
                         orientation_error=float(res.orientation_error[row]), iterations=int(res.iterations[row]),
                         restarts=0, residuals={}, dof_names=self.sk.dof_tuple)
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal float arrays (the same bytes, or equal values: -0.0 == 0.0)."""
+    return a.tobytes() == b.tobytes() or bool(np.array_equal(a, b))
 
 
 class _Ahead:

@@ -171,3 +171,23 @@ def test_a_real_time_run_streams_the_planned_frames_in_their_slots(write_script,
     assert set(log.t) <= set(grid.tolist())           # every frame sent is a planned grid frame
     assert log.t == sorted(log.t) and log.t[-1] == grid[-1]
     assert summarize(log, tl, so101).ik_failures == 0
+
+
+def test_a_fixed_rest_in_the_ik_options_is_kept_for_every_batched_frame(write_script, marionette) -> None:
+    tl = compile_script(load_script(write_script(SYNTHETIC.replace("duration: 3", "duration: 1"))), marionette)
+    rest = marionette.rest() + 0.3                   # partly outside the limits: clipped alike on both paths
+    a, b, st = _both(tl, marionette, {**FRAME_IK_OPTIONS, "rest": rest})
+    _same(a, b, marionette.skeleton)
+    assert st.batched == st.ik_frames == 51 and st.mismatches == 0
+
+
+def test_a_frame_the_batch_did_not_foresee_is_solved_per_frame_and_the_rest_rebatched(
+        write_script, marionette, monkeypatch) -> None:
+    from puppet.motion import ahead
+    tl = compile_script(load_script(write_script(SYNTHETIC.replace("duration: 3", "duration: 1"))), marionette)
+    take = ahead._Stretch.take
+    monkeypatch.setattr(ahead._Stretch, "take",
+                        lambda self, row, *a: None if self.start + row == 20 else take(self, row, *a))
+    a, b, st = _both(tl, marionette)
+    _same(a, b, marionette.skeleton)
+    assert st.mismatches == 1 and st.batches == 2 and st.batched == st.ik_frames - 1 == 50
