@@ -127,14 +127,7 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
     log_cols = np.array([index_all[d] for d in dofs], dtype=int)
     log = RunLog(dofs, read_back=read_back, rate_limit=float(live.rate_limit(read_back)))
     player = Player(timeline, sk, start_q(rig, live.read_positions()), ik_options)
-    plan = None
-    if ahead and timeline.effectors:      # IK ahead: every frame before the start, stretches batched
-        rate = min(float(timeline.rate), log.rate_limit)
-        plan = plan_frames(player, run_times(timeline.duration, rate), rate)
-        log.plan = plan.stats
-    first = plan.frames[0] if plan is not None else player.frame(0.0)
     duration = timeline.duration
-    pending: dict[str, Any] = {"frame": first, "done": False, "reuse": True}
 
     def as_goals(fr: Frame) -> dict[str, float]:
         return {d: float(v) for d, v in zip(driven, fr.q[cols])}
@@ -143,6 +136,13 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
         return (sk.expand(fr.q) if sk.has_mimic else fr.q)[log_cols]
 
     try:
+        plan = None
+        if ahead and timeline.effectors:  # IK ahead: every frame before the start (Ctrl-C: interrupted)
+            rate = min(float(timeline.rate), log.rate_limit)
+            plan = plan_frames(player, run_times(timeline.duration, rate), rate)
+            log.plan = plan.stats
+        first = plan.frames[0] if plan is not None else player.frame(0.0)
+        pending: dict[str, Any] = {"frame": first, "done": False, "reuse": True}
         if lead_in:
             log.lead_in = live.move_to(as_goals(first), 0.0)
 

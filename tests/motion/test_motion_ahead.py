@@ -200,3 +200,19 @@ def test_compiling_an_ik_script_loads_the_batched_clip_loop_before_any_rig_goes_
     backend._state.pop("warm_batch", None)
     compile_script(load_script(write_script(UNREACHABLE)), so101)
     assert backend._state.get("warm_batch") is backend.kernel("auto")
+
+
+def test_ctrl_c_while_planning_is_an_interrupted_run_with_no_frame_sent(write_script, so101, monkeypatch) -> None:
+    from puppet.motion import runner
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(runner, "plan_frames", interrupted)
+    tl = compile_script(load_script(write_script(UNREACHABLE)), so101)
+    with puppet.connect(so101, virtual_time=True) as live:
+        mark = len(live.simulator["arm"].log_records)
+        log = run_timeline(tl, so101, live)
+        assert goal_writes(live.simulator["arm"], mark) == []
+    assert log.interrupted and log.t == []
+    stats = summarize(log, tl, so101)
+    assert stats.interrupted and stats.frames == 0
