@@ -2,7 +2,7 @@
 against the per-frame player (the path before; ``run_timeline(ahead=False)``), in the same process.
 
     python benchmarks/ik_ahead.py [--repeats 5] [--scripts so101_pick,planar_square,marionette_routine,reach]
-                                  [--realtime so101_pick] [--no-fast]
+                                  [--realtime so101_pick] [--no-fast] [--cli-baseline REV [--cli-script S]]
 
 Per script and repeat (the two paths interleaved): the frame evaluation alone (``Player.frame`` at every
 frame time vs ``plan_frames``), the time inside the IK calls of it, and the whole run as ``puppet run
@@ -11,6 +11,11 @@ frame time vs ``plan_frames``), the time inside the IK calls of it, and the whol
 ``--realtime`` runs one script in real time on the instant simulator both ways: the process CPU time of the
 run, the plan's start-up cost and the deadline misses. Prints min-max ranges over the repeats, the
 ratios, and ``uptime`` before and after (figures depend on the machine's load).
+
+``--cli-baseline REV`` instead times the command itself, ``puppet run SCRIPT --fast --no-plot --quiet`` and
+the real-time ``puppet run SCRIPT --no-plot --quiet``, in child processes (wall and CPU, interleaved) from
+this checkout and from git revision REV (``puppet/`` and ``configs/`` exported to a temporary folder that is
+kept, so numba's disk cache of REV's kernel survives between runs; the first run compiles it).
 """
 from __future__ import annotations
 
@@ -95,13 +100,64 @@ def run(tl, rig, ahead: bool, virtual: bool) -> tuple[float, float, float, int]:
     return wall, cpu, log.plan.seconds if log.plan else 0.0, int(log.stream.deadline_misses)
 
 
+def export_revision(rev: str) -> Path:
+    """``puppet/`` and ``configs/`` of git revision ``rev`` in a kept temporary folder."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", rev], check=True, capture_output=True,
+                         text=True).stdout.strip()
+    into = Path(tempfile.gettempdir()) / f"puppet-baseline-{sha}"
+    if not (into / "puppet").is_dir():
+        into.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "puppet", "configs"], check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def cli_run(tree: Path, script: str, fast: bool) -> tuple[float, float, int]:
+    """(wall [s], CPU [s], exit status) of ``puppet run`` from the source tree ``tree``."""
+    import os
+    import resource
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    cmd = [sys.executable, "-m", "puppet", "run", str(tree / "configs" / "scripts" / f"{script}.yaml"),
+           "--no-plot", "--quiet"] + (["--fast"] if fast else [])
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, cwd=tempfile.gettempdir(), env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), done.returncode
+
+
+def cli_main(rev: str, script: str, repeats: int) -> None:
+    print(f"before: {uptime()}")
+    trees = {f"baseline {rev}": export_revision(rev), "this checkout": ROOT}
+    for tree in trees.values():                      # first runs: numba's cache, imports
+        cli_run(tree, script, fast=True)
+    for fast, n in ((True, repeats), (False, max(2, repeats // 2))):
+        rows: dict[str, list[tuple[float, float, int]]] = {k: [] for k in trees}
+        for _ in range(n):
+            for name, tree in trees.items():
+                rows[name].append(cli_run(tree, script, fast))
+        what = "--fast" if fast else "real time"
+        print(f"\npuppet run {script} {what} --no-plot --quiet ({n} runs each, interleaved):")
+        for name, r in rows.items():
+            print(f"  {name:<16} wall {rng([x[0] for x in r], fmt='.2f')} s, "
+                  f"CPU {rng([x[1] for x in r], fmt='.2f')} s, exit {sorted({x[2] for x in r})}")
+    print(f"\nafter: {uptime()}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--scripts", default="so101_pick,planar_square,marionette_routine,reach")
     ap.add_argument("--realtime", default="so101_pick", help="script run in real time both ways ('' skips)")
     ap.add_argument("--no-fast", action="store_true", help="skip the --fast runs")
+    ap.add_argument("--cli-baseline", metavar="REV", help="time `puppet run` itself against git revision REV")
+    ap.add_argument("--cli-script", default="so101_pick", help="the script --cli-baseline runs")
     args = ap.parse_args()
+    if args.cli_baseline:
+        cli_main(args.cli_baseline, args.cli_script, args.repeats)
+        return
     print(f"before: {uptime()}")
     with tempfile.TemporaryDirectory() as tmp:
         reach = Path(tmp) / "reach.yaml"

@@ -67,20 +67,18 @@ def available() -> bool:
     return _load() is not None
 
 
-def warm_up(choice: str = "auto", batch: bool = False) -> float:
+def warm_up(choice: str = "auto") -> float:
     """Load (or compile, on a machine's first run) the kernel now; returns the seconds it took.
 
     Call it before a real-time loop that solves IK: the first compiled solve of a process otherwise pays
     numba's import and the kernel's load (about a second; tens of seconds to compile with no disk cache)
     inside the loop. Does nothing (0.0) on the numpy path or when already done. ``compile_script`` calls it
-    for scripts with IK targets (before ``puppet run`` connects), the motion ``Player`` too. ``batch`` also
-    loads the clip loop of ``solve_ik_batch``'s per-frame mode (``_kernel_rest``; ``puppet run`` plans a
-    script's IK frames with it before the stream starts).
+    for scripts with IK targets (before ``puppet run`` connects), the motion ``Player`` too.
     """
     import time
     t0 = time.perf_counter()
     k = kernel(choice)
-    if k is None or (_state.get("warm") is k and (not batch or _state.get("warm_batch") is k)):
+    if k is None or _state.get("warm") is k:
         return 0.0
     import numpy as np
 
@@ -89,12 +87,6 @@ def warm_up(choice: str = "auto", batch: bool = False) -> float:
     sk = panda_arm()
     far = np.eye(4)
     far[:3, 3] = (5.0, 0.0, 0.0)                  # out of reach: one attempt, one restart (both kernels)
-    if _state.get("warm") is not k:
-        solve_ik(sk, {"hand": far}, restarts=1, max_iterations=3, backend=choice)
-        _state["warm"] = k
-    if batch and _state.get("warm_batch") is not k:
-        from puppet.kinematics.batch import solve_ik_batch
-        solve_ik_batch(sk, {"hand": np.stack([far, far])}, rest=np.tile(sk.rest, (2, 1)), restarts=0,
-                       max_iterations=3, backend=choice)
-        _state["warm_batch"] = k
+    solve_ik(sk, {"hand": far}, restarts=1, max_iterations=3, backend=choice)
+    _state["warm"] = k
     return time.perf_counter() - t0

@@ -26,7 +26,6 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -545,53 +544,49 @@ def _rest_rows(sk: Skeleton, rest: object, follows: npt.ArrayLike | None, F: int
 def _solve_rest_chain(clip: _Clip, options: Mapping[str, object], Q0: np.ndarray, R: np.ndarray,
                       follows: np.ndarray) -> int:
     """Frame after frame with a rest (and q0) per frame: frame i starts from ``Q0[i]`` with the solved DoFs
-    at frame i - 1's solution (frame 0: ``Q0[0]``), one attempt (the compiled loop ``_kernel_rest``), then
-    ``solve_ik`` with its restarts where that attempt misses (frame 0 and the numpy path: ``solve_ik``
-    directly), as a per-frame loop of ``solve_ik`` does. Returns the fallbacks."""
-    sk, bp, opts = clip.sk, clip.bp, clip.opts
+    at frame i - 1's solution (frame 0: ``Q0[0]``), one attempt (the compiled kernel's ``attempt``, the
+    function ``solve_ik`` calls, so nothing more to load or compile), then ``solve_ik`` with its restarts
+    where that attempt misses (frame 0 and the numpy path: ``solve_ik`` directly), as a per-frame loop of
+    ``solve_ik`` does. Returns the fallbacks."""
+    sk, bp, opts, kern = clip.sk, clip.bp, clip.opts, clip.kern
     F = len(clip.q)
+    lower, upper = sk.lower, sk.upper
 
     def rest_of(i: int) -> np.ndarray:
         prev = Q0[0] if i == 0 else clip.q[i - 1]
-        return np.minimum(np.maximum(np.where(follows[i], prev + R[i], R[i]), sk.lower), sk.upper)
+        return np.minimum(np.maximum(np.where(follows[i], prev + R[i], R[i]), lower), upper)
 
-    def seed_of(i: int) -> np.ndarray:
+    def by_solve_ik(i: int) -> None:
         seed = Q0[i].copy()
         if i:
             seed[bp.dofs] = clip.q[i - 1, bp.dofs]
-        return seed
-
-    def by_solve_ik(i: int) -> None:
-        clip.store(i, solve_ik(sk, clip.frame_targets(i), q0=seed_of(i), rest=rest_of(i),
+        clip.store(i, solve_ik(sk, clip.frame_targets(i), q0=seed, rest=rest_of(i),
                                **options))  # type: ignore[arg-type]
 
     by_solve_ik(0)
-    if clip.kern is None:
+    if kern is None:
         for i in range(1, F):
             by_solve_ik(i)
         return 0
-    from puppet.kinematics import _kernel_rest
-    frames_rest: Any = _kernel_rest.frames_rest
     kch, kst, ksv = bp.static.kdata
+    attempt = kern.attempt
     dofs, cdofs = bp.dofs, bp.chain.dofs
-    Rk = np.ascontiguousarray(R[:, dofs])
-    Fk = np.ascontiguousarray(follows[:, dofs])
-    FULL = np.ascontiguousarray(Q0[:, cdofs])
-    clip.q[1:] = Q0[1:]
+    W = np.empty((bp.chain.n_links, 4, 4))
+    args = (int(opts.max_iterations), float(opts.position_tolerance), float(opts.orientation_tolerance),
+            float(opts.null_space_gain), _NULL_FAR, float(opts.max_step), float(opts.damping))
     fallbacks = 0
-    i = 1
-    while i < F:
-        seed = np.ascontiguousarray(clip.q[i - 1, dofs])
-        nxt = int(frames_rest(*kch, *kst, *ksv, Rk, Fk, bp.P, bp.R, bp.wp, bp.wo, FULL, i, seed,
-                              int(opts.max_iterations), float(opts.position_tolerance),
-                              float(opts.orientation_tolerance), float(opts.null_space_gain), _NULL_FAR,
-                              float(opts.max_step), float(opts.damping), clip._Q, clip.perr, clip.oerr,
-                              clip.iters, clip.conv))
-        clip.q[i:nxt, dofs] = clip._Q[i:nxt]
-        if not clip.conv[nxt - 1]:
+    for i in range(1, F):
+        rest = rest_of(i)[dofs]
+        seed = clip.q[i - 1, dofs]
+        q = clip._Q[i]
+        _, it, ok = attempt(*kch, *kst, *ksv, rest, bp.P[i], bp.R[i], bp.wp, bp.wo, Q0[i, cdofs], seed, *args, q,
+                            W, clip.perr[i], clip.oerr[i])
+        clip.q[i] = Q0[i]
+        clip.q[i, dofs] = q
+        clip.iters[i], clip.conv[i] = it, ok
+        if not ok:
             fallbacks += 1
-            by_solve_ik(nxt - 1)
-        i = nxt
+            by_solve_ik(i)
     return fallbacks
 
 

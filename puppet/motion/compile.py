@@ -176,7 +176,7 @@ def compile_script(script: Script, rig: Rig) -> Timeline:
                  "duration" if script.duration is not None else _longest(script, tracks))
     timeline = Timeline(script.name, script.rate, float(duration), tracks, list(rig.skeleton.dof_names))
     if timeline.effectors:       # IK ahead: load the compiled IK kernel now, before a rig goes live
-        warm_up(batch=True)
+        warm_up()
     return timeline
 
 

@@ -193,15 +193,6 @@ def test_a_frame_the_batch_did_not_foresee_is_solved_per_frame_and_the_rest_reba
     assert st.mismatches == 1 and st.batches == 2 and st.batched == st.ik_frames - 1 == 50
 
 
-def test_compiling_an_ik_script_loads_the_batched_clip_loop_before_any_rig_goes_live(write_script, so101) -> None:
-    from puppet.kinematics import backend
-    if not backend.available():
-        pytest.skip("numba is not importable: the numpy path has nothing to load")
-    backend._state.pop("warm_batch", None)
-    compile_script(load_script(write_script(UNREACHABLE)), so101)
-    assert backend._state.get("warm_batch") is backend.kernel("auto")
-
-
 def test_ctrl_c_while_planning_is_an_interrupted_run_with_no_frame_sent(write_script, so101, monkeypatch) -> None:
     from puppet.motion import runner
 
