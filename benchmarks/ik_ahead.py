@@ -56,39 +56,45 @@ def rng(values: list[float], scale: float = 1.0, fmt: str = ".1f") -> str:
     return f"{min(values) * scale:{fmt}}-{max(values) * scale:{fmt}}"
 
 
+def med(values: list[float], scale: float = 1.0, fmt: str = ".2f") -> str:
+    v = sorted(values)
+    return f"{v[len(v) // 2] * scale:{fmt}}"
+
+
 class _Timed:
-    """Wraps an IK call and adds up the time spent in it."""
+    """Wraps an IK call and adds up the CPU time spent in it (process time: less noisy than the wall clock
+    on a loaded machine)."""
 
     def __init__(self, f):
         self.f, self.total = f, 0.0
 
     def __call__(self, *a, **k):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         try:
             return self.f(*a, **k)
         finally:
-            self.total += time.perf_counter() - t0
+            self.total += time.process_time() - t0
 
 
 def evaluate(tl, rig, ahead: bool) -> tuple[float, float, int]:
-    """(evaluation wall [s], time in IK calls [s], IK frames)."""
+    """(evaluation CPU [s], CPU in IK calls [s], IK frames)."""
     times = ahead_mod.run_times(tl.duration, tl.rate)
     player = Player(tl, rig.skeleton, rig.rest())
     if ahead:
         timed = _Timed(ahead_mod._Ahead.solve)
         ahead_mod._Ahead.solve = lambda self, *a, **k: timed(self, *a, **k)   # type: ignore[method-assign]
         try:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             plan = ahead_mod.plan_frames(player, times, tl.rate)
-            wall = time.perf_counter() - t0
+            wall = time.process_time() - t0
         finally:
             ahead_mod._Ahead.solve = timed.f                                   # type: ignore[method-assign]
         return wall, timed.total, plan.stats.ik_frames
     timed = _Timed(solve_ik)
     player.ik_solver = timed
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     frames = player.frames(times)
-    return time.perf_counter() - t0, timed.total, sum(1 for f in frames if f.ik is not None)
+    return time.process_time() - t0, timed.total, sum(1 for f in frames if f.ik is not None)
 
 
 def run(tl, rig, ahead: bool, virtual: bool) -> tuple[float, float, float, int]:
@@ -167,9 +173,9 @@ def main() -> None:
         for tl, rig in loaded.values():          # warm up: kernel loads, caches, first-call costs
             evaluate(tl, rig, True)
             evaluate(tl, rig, False)
-        print(f"\n{'script':<20}{'frames':>7}{'IK fr':>6} | {'eval ms per-frame':>17}{'ahead':>12} | "
-              f"{'IK ms per-frame':>15}{'batched':>12}{'ratio':>11} | {'--fast run s per-frame':>22}"
-              f"{'ahead':>12}{'ratio':>11}{'plan ms':>10}")
+        print(f"\n{'script':<20}{'frames':>7}{'IK fr':>6} | {'eval CPU ms per-frame':>21}{'ahead':>12} | "
+              f"{'IK CPU ms per-frame':>19}{'batched':>12}{'ratio (med)':>17} | {'--fast run s per-frame':>22}"
+              f"{'ahead':>12}{'ratio (med)':>17}{'plan ms':>10}")
         for name, (tl, rig) in loaded.items():
             ev = {False: [], True: []}
             ik = {False: [], True: []}
@@ -188,12 +194,14 @@ def main() -> None:
                             plan_ms.append(ps)
             ratio_ik = [b / a for a, b in zip(ik[False], ik[True])]
             frames = len(ahead_mod.run_times(tl.duration, tl.rate))
-            line = (f"{name:<20}{frames:>7}{nik:>6} | {rng(ev[False], 1e3):>17}{rng(ev[True], 1e3):>12} | "
-                    f"{rng(ik[False], 1e3):>15}{rng(ik[True], 1e3):>12}{rng(ratio_ik, fmt='.2f'):>11} | ")
+            ratio_ik_s = f"{rng(ratio_ik, fmt='.2f')} ({med(ratio_ik)})"
+            line = (f"{name:<20}{frames:>7}{nik:>6} | {rng(ev[False], 1e3):>21}{rng(ev[True], 1e3):>12} | "
+                    f"{rng(ik[False], 1e3):>19}{rng(ik[True], 1e3):>12}{ratio_ik_s:>17} | ")
             if not args.no_fast:
                 ratio_fast = [b / a for a, b in zip(fast[False], fast[True])]
+                ratio_fast_s = f"{rng(ratio_fast, fmt='.2f')} ({med(ratio_fast)})"
                 line += (f"{rng(fast[False], fmt='.2f'):>22}{rng(fast[True], fmt='.2f'):>12}"
-                         f"{rng(ratio_fast, fmt='.2f'):>11}{rng(plan_ms, 1e3, '.0f'):>10}")
+                         f"{ratio_fast_s:>17}{rng(plan_ms, 1e3, '.0f'):>10}")
             print(line, flush=True)
         if args.realtime:
             tl, rig = loaded.get(args.realtime) or load_timeline(SCRIPTS / f"{args.realtime}.yaml")
@@ -209,9 +217,9 @@ def main() -> None:
                       f"{rng([x[2] for x in r], 1e3, '.0f')} ms, deadline misses "
                       f"{min(x[3] for x in r)}-{max(x[3] for x in r)}")
     print(f"\nafter: {uptime()}")
-    print("eval: the frames alone (layering + IK); IK: time inside the IK calls of it; --fast run: connect +\n"
+    print("eval: CPU of the frames alone (layering + IK); IK: CPU inside the IK calls of it; --fast run: connect +\n"
           "run_timeline on the in-process simulator with virtual time (ahead includes the plan); plan ms: its\n"
-          "start-up cost. Ratios: ahead / per-frame of the same repeat.")
+          "start-up cost (wall). Ratios: ahead / per-frame of the same repeat, range (median).")
 
 
 if __name__ == "__main__":
