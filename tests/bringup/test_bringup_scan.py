@@ -10,24 +10,29 @@ from puppet.bus.ops import ping_timeout, scan_port
 from puppet.cli import main
 
 
-@pytest.mark.parametrize("servos,baud,protocol,model", [
-    ([("STS3215", 3), ("STS3215", 7)], 1000000, "sts", "STS3215"),
-    ([("SCS0009", 2)], 1000000, "scs", "SCS0009"),
-    ([("AX-12A", 5)], 1000000, 1, "AX-12A"),
-    ([("XL430-W250", 4), ("XM430-W350", 9)], 57600, 2, None),
-    ([("STS3215", 12)], 500000, "sts", "STS3215"),
-])
-def test_scan_finds_each_protocol(make_sim, capsys, servos, baud, protocol, model):
-    sim = make_sim(servos, baud=baud)
+# Each case is one full default scan (14 passes, ~15 s: dynamixel_sdk's fixed broadcast-ping window and one
+# ping per ID for each baud), so the Feetech cases share one line: STS3215 and SCS0009 at 1 Mbit/s and an
+# STS3215 at 500 kbit/s (a bus may hold servos at several bauds; each answers only at its own). Every servo
+# must come back exactly once, with its own baud, protocol and model, and nothing else may be found.
+# (servo entries, expected (id, baud, protocol, model) rows)
+SCAN_CASES = {
+    "feetech": ([("STS3215", 3), ("SCS0009", 2), ("STS3215", 7), ("STS3215", 12, {"baud_rate": 1})],
+                [(2, 1000000, "scs", "SCS0009"), (3, 1000000, "sts", "STS3215"), (7, 1000000, "sts", "STS3215"),
+                 (12, 500000, "sts", "STS3215")]),
+    "dxl1": ([("AX-12A", 5)], [(5, 1000000, 1, "AX-12A")]),
+    "dxl2-57600": ([("XL430-W250", 4), ("XM430-W350", 9)],
+                   [(4, 57600, 2, "XL430-W250"), (9, 57600, 2, "XM430-W350")]),
+}
+
+
+@pytest.mark.parametrize("case", list(SCAN_CASES))
+def test_scan_finds_each_protocol(make_sim, capsys, case):
+    servos, expected = SCAN_CASES[case]
+    sim = make_sim(servos, baud=expected[0][1])
     assert main(["scan", "--port", sim.url, "--json"]) == 0
     cap = capsys.readouterr()
     found = json.loads(cap.out)
-    assert sorted(r["id"] for r in found) == sorted(i for _, i in servos)
-    assert all(r["baud"] == baud and r["protocol"] == protocol for r in found)
-    if model:
-        assert {r["model"] for r in found} == {model}
-    else:
-        assert {r["model"] for r in found} == {m for m, _ in servos}
+    assert sorted((r["id"], r["baud"], r["protocol"], r["model"]) for r in found) == expected
     lines = [ln for ln in cap.err.splitlines() if ln.startswith("[")]
     assert len(lines) == 14 and lines[0].startswith("[1/14] dxl2") and "bit/s:" in lines[0]
 
