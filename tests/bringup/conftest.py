@@ -108,3 +108,13 @@ def plug_on_prompt(monkeypatch):
         monkeypatch.setattr("builtins.input", fake_input)
         return prompts
     return install
+
+
+@pytest.fixture(scope="session")
+def hardware_doc_run(tmp_path_factory):
+    """Every command of docs/hardware.md run once per session on the factory simulators
+    (``sim_driver.run_hardware_doc``): the doc test and the factory end-to-end test check the same run."""
+    from sim_driver import factory_sim_available, run_hardware_doc
+    if not factory_sim_available():
+        pytest.skip("needs puppet sim --factory")
+    return run_hardware_doc(tmp_path_factory.mktemp("hardware_doc"))

@@ -1,6 +1,8 @@
 """Issue 10's "done when", on the in-process factory line: the wizard brings a factory-state SO-101 and a
-factory-state Dynamixel head to their rigs' IDs and bauds, then ``puppet calibrate`` (answers scripted, the
-simulated shafts moved while it waits) and ``puppet run`` work on them."""
+factory-state Dynamixel head to their rigs' IDs and bauds (every check of the wizard's own test in
+``test_bringup_setup.py``: one prompt per DoF, each servo found at ID 1 and the factory baud, the summary,
+a scan of the chain), then ``puppet calibrate`` (answers scripted, the simulated shafts moved while it
+waits) and ``puppet run`` work on them."""
 from __future__ import annotations
 
 import json
@@ -21,15 +23,23 @@ def test_factory_box_to_running_script(factory_line, plug_on_prompt, rig_copy, m
                                        rig_name, script):
     rig = rig_copy(rig_name)
     line = factory_line(rig)
-    plug_on_prompt(line)
+    prompts = plug_on_prompt(line)
+    assert all(line.state(s.dof)[0] == 1 for s in line.servos)          # factory: every servo is ID 1
     assert main(["setup", str(rig), "--port", line.url]) == 0
-    line.plug_all()
+    out = capsys.readouterr().out
+    assert len(prompts) == len(line.servos)
     baud = line.rig.buses[line.servos[0].bus].baud
     from puppet.servos.protocols import family_of
     for s in line.servos:
         sid, code, rdt = line.state(s.dof)
-        assert (sid, family_of(s.model).baud_of(code), rdt) == (s.id, baud, 0)
-    capsys.readouterr()
+        assert (sid, family_of(s.model).baud_of(code), rdt) == (s.id, baud, 0), s.dof
+        assert f"{s.dof}: {s.model.name} found as ID 1 at {line.factory_baud} bit/s -> ID {s.id}" in out
+    assert f"setup: {len(line.servos)} set up, 0 skipped, 0 failed" in out
+    # all plugged together now: every servo answers at its own ID at the rig's baud, nothing at ID 1 twice
+    line.plug_all()
+    from puppet.bus.ops import scan_port
+    found = scan_port(line.url, [line.rig.buses[line.servos[0].bus].protocol], [baud])
+    assert sorted(r.id for r in found) == sorted(s.id for s in line.servos)
 
     def move_joints():
         for srv in line.sim.servos:

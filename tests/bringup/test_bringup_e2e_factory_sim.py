@@ -1,96 +1,60 @@
-"""Issue 10's "done when" end to end, every part a separate process as a user runs it: ``puppet sim RIG
---factory --unplugged`` (servos plugged in one at a time through its stdin), ``puppet setup`` answered
-through stdin, ``puppet calibrate`` scripted through stdin (the shafts moved with the simulator's ``move``
-command while it waits), then ``puppet run``. Needs the factory simulator (skipped without it)."""
+"""Issue 10's "done when" end to end, every part a separate process as a user runs it: the commands of
+docs/hardware.md (sections 3 and 4) take a factory-state SO-101 and the Dynamixel head from the box to a
+running script over a pty — ``puppet sim RIG --factory --unplugged`` (servos plugged in one at a time through
+its stdin), ``puppet setup`` answered through stdin, ``puppet scan``, ``puppet calibrate`` scripted through
+stdin (the shafts moved with the simulator's ``move`` command while it waits), ``puppet pose``, then
+``puppet run``. The commands run once per session (``hardware_doc_run``, shared with
+``test_bringup_hardware_doc.py``, which checks that every command of the doc succeeds); this file checks what
+each step must have done. Needs the factory simulator (skipped without it)."""
 from __future__ import annotations
 
-import sys
-import time
+import re
 
 import pytest
 import yaml
 
-from sim_driver import ROOT, FactorySim, Proc, factory_sim_available, patient_buses
+from sim_driver import RANGE_TICKS
 
-pytestmark = [pytest.mark.timeout(300),
-              pytest.mark.skipif(not factory_sim_available(), reason="needs puppet sim --factory (sim branch)")]
+pytestmark = pytest.mark.timeout(900)      # the first test to ask for the shared run waits for all of it
+
+RIGS = {"so101_arm": ("/dev/ttyACM0", "so101_pick"), "animatronic_head": ("/dev/ttyUSB0", "look_around")}
 
 
-@pytest.mark.parametrize("rig_name,script", [("so101_arm", "so101_pick"), ("animatronic_head", "look_around")])
-def test_factory_box_to_running_script_over_a_pty(tmp_path, rig_name, script):
+@pytest.mark.parametrize("rig_name", list(RIGS))
+def test_factory_box_to_running_script_over_a_pty(hardware_doc_run, rig_name):
     import puppet
-    rig = tmp_path / f"{rig_name}.yaml"
-    rig.write_text((ROOT / "configs" / "rigs" / f"{rig_name}.yaml").read_text())
-    patient_buses(rig)
-    loaded = puppet.load_rig(rig, calibration=False)
-    dofs = list(loaded.servos)
-    sim = FactorySim(rig)
-    try:
-        # --- setup: plug each servo alone when the wizard asks for it
-        setup = Proc([sys.executable, "-m", "puppet", "setup", str(rig), "--port", sim.port])
-        try:
-            previous = None
-            for dof in dofs:
-                setup.expect(f"connect only the servo for {dof} ")
-                setup.expect("(s: skip, q: quit) ")
-                if previous:
-                    sim.command(f"unplug {previous}")
-                sim.command(f"plug {dof}")
-                setup.send("")
-                setup.expect("verified")
-                previous = dof
-            rc, out, err = setup.wait()
-        finally:
-            setup.stop()
-        assert rc == 0, out + err
-        assert f"setup: {len(dofs)} set up, 0 skipped, 0 failed" in out
-        for dof in dofs:
-            sim.command(f"plug {dof}")
-        time.sleep(1.0)                                  # boot
-        # --- every servo answers at the rig's ID and baud
-        from puppet.bus.ops import scan_port
-        spec = next(iter(loaded.buses.values()))
-        found = scan_port(sim.port, [spec.protocol], [spec.baud], timeout=0.05)
-        assert sorted(r.id for r in found) == sorted(s.id for s in loaded.servos.values())
+    run = hardware_doc_run
+    port, script = RIGS[rig_name]
+    rig_path = run.root / "configs" / "rigs" / f"{rig_name}.yaml"
+    rig = puppet.load_rig(rig_path, calibration=False)
+    dofs = list(rig.servos)
 
-        # --- calibrate, answered through stdin; the "hand" is the simulator's move command
-        cal = Proc([sys.executable, "-m", "puppet", "calibrate", str(rig), "--port", sim.port, "--direction",
-                    "keep", "--no-picture"])
-        try:
-            cal.expect("press Enter to switch torque off")
-            cal.send("")
-            cal.expect("press Enter when ready ")
-            for dof in dofs:                              # the person puts the puppet in its zero pose
-                sim.command(f"move {dof} 2048")
-            cal.send("")
-            cal.expect("press Enter when every joint has been through its travel ")
-            for ticks in (2348, 1748, 2048):
-                for dof in dofs:
-                    sim.command(f"move {dof} {ticks}")
-                time.sleep(0.6)
-            cal.send("")
-            rc, out, err = cal.wait()
-        finally:
-            cal.stop()
-        assert rc == 0, out + err
-        doc = yaml.safe_load(rig.with_name(f"{rig_name}.calibration.yaml").read_text())
-        assert {d: e["zero"] for d, e in doc["calibration"].items()} == {d: 2048 for d in dofs}
-        assert all(e["registers"] == {"homing_offset": 0} for e in doc["calibration"].values())
-        text = rig.with_name(f"{rig_name}.calibration.yaml").read_text()
-        for d in dofs:
-            assert f"#   {d}: ticks 1748..2348, " in text, d
+    # --- setup: one prompt per DoF, each servo found at the factory ID and baud, all set up
+    setup = run.step(f"puppet setup configs/rigs/{rig_name}.yaml")
+    assert setup.rc == 0, setup.out + setup.err
+    assert f"setup: {len(dofs)} set up, 0 skipped, 0 failed" in setup.out
+    assert setup.out.count("verified") >= len(dofs)
 
-        # --- run a script on the brought-up rig
-        script_doc = yaml.safe_load((ROOT / "configs" / "scripts" / f"{script}.yaml").read_text())
-        script_doc["rig"] = str(rig)
-        script_path = tmp_path / f"{script}.yaml"
-        script_path.write_text(yaml.safe_dump(script_doc))
-        run = Proc([sys.executable, "-m", "puppet", "run", str(script_path), "--port", sim.port, "--quiet",
-                    "--no-plot"])
-        try:
-            rc, out, err = run.wait(timeout=120)
-        finally:
-            run.stop()
-        assert rc == 0, out + err
-    finally:
-        sim.stop()
+    # --- every servo answers at the rig's ID and baud (the scan's table: protocol, baud, id, model, ...)
+    scan = run.step(f"puppet scan --port {port}")
+    assert scan.rc == 0, scan.out + scan.err
+    spec = next(iter(rig.buses.values()))
+    rows = [ln.split() for ln in scan.out.splitlines() if re.match(r"\S+\s+\d+\s+\d+\s", ln)]
+    assert sorted((int(r[2]), r[3]) for r in rows) == sorted((s.id, s.model.name) for s in rig.servos.values())
+    assert {int(r[1]) for r in rows} == {spec.baud}
+
+    # --- calibrate: the zero pose is 2048 everywhere, no offset needed, the range of motion recorded
+    cal = run.step(f"puppet calibrate configs/rigs/{rig_name}.yaml")
+    assert cal.rc == 0 and "wrote " in cal.out, cal.out + cal.err
+    text = rig_path.with_name(f"{rig_name}.calibration.yaml").read_text()
+    doc = yaml.safe_load(text)
+    assert {d: e["zero"] for d, e in doc["calibration"].items()} == {d: 2048 for d in dofs}
+    assert all(e["registers"] == {"homing_offset": 0} for e in doc["calibration"].values())
+    lo, hi = min(RANGE_TICKS), max(RANGE_TICKS)
+    for d in dofs:
+        assert f"#   {d}: ticks {lo}..{hi}, " in text, d
+
+    # --- a pose and a script run on the brought-up rig
+    for prefix in (f"puppet pose configs/rigs/{rig_name}.yaml", f"puppet run configs/scripts/{script}.yaml"):
+        step = run.step(prefix)
+        assert step.rc == 0, step.cmd + step.out + step.err

@@ -14,7 +14,9 @@ from pathlib import Path
 RIGS = Path(__file__).resolve().parents[2] / "configs" / "rigs"
 
 
-@pytest.mark.parametrize("rig", ["so101_arm", "animatronic_head"])
+# The head (nine Dynamixel servos, each found by a broadcast ping whose window dynamixel_sdk fixes at
+# ~1.4 s at 57600 bit/s) goes through these same checks in test_bringup_e2e.py, which sets it up first.
+@pytest.mark.parametrize("rig", ["so101_arm"])
 def test_wizard_brings_factory_servos_to_rig_ids_and_baud(factory_line, plug_on_prompt, rig, capsys):
     line = factory_line(RIGS / f"{rig}.yaml")
     prompts = plug_on_prompt(line)
