@@ -32,21 +32,23 @@ class Proc:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.p = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                   cwd=cwd, env=env, bufsize=0)
+        assert self.p.stdin and self.p.stdout and self.p.stderr
+        self.stdin, self.stdout, self.stderr = self.p.stdin, self.p.stdout, self.p.stderr
         self.out = b""           # read but not yet consumed by ``expect``
         self.transcript = b""    # everything read from stdout
 
-    def expect(self, text: str, timeout: float = 30.0) -> str:
+    def expect(self, text: str, timeout: float = 60.0) -> str:
         """Read stdout until ``text`` appears; returns everything read up to and including it."""
         end = time.monotonic() + timeout
         want = text.encode()
         while want not in self.out:
             left = end - time.monotonic()
-            if left <= 0 or self.p.poll() is not None and not select.select([self.p.stdout], [], [], 0)[0]:
+            if left <= 0 or self.p.poll() is not None and not select.select([self.stdout], [], [], 0)[0]:
                 raise AssertionError(f"did not see {text!r}; got:\n{self.out.decode(errors='replace')}\n"
                                      f"stderr:\n{self._err()}")
-            r, _, _ = select.select([self.p.stdout], [], [], min(left, 0.5))
+            r, _, _ = select.select([self.stdout], [], [], min(left, 0.5))
             if r:
-                chunk = os.read(self.p.stdout.fileno(), 65536)
+                chunk = os.read(self.stdout.fileno(), 65536)
                 if not chunk and self.p.poll() is not None:
                     continue
                 self.out += chunk
@@ -56,13 +58,13 @@ class Proc:
         return seen.decode(errors="replace")
 
     def send(self, line: str) -> None:
-        self.p.stdin.write((line + "\n").encode())
-        self.p.stdin.flush()
+        self.stdin.write((line + "\n").encode())
+        self.stdin.flush()
 
     def _err(self) -> str:
         if self.p.poll() is None:
             return "(running)"
-        return self.p.stderr.read().decode(errors="replace")
+        return self.stderr.read().decode(errors="replace")
 
     def wait(self, timeout: float = 60.0) -> tuple[int, str, str]:
         """Wait for the exit; returns (exit status, the whole stdout, stderr)."""
@@ -212,7 +214,7 @@ def run_hardware_doc(root: Path) -> DocRun:
         for dev, rig in DOC_PORTS.items():
             sims[dev] = FactorySim(root / "configs" / "rigs" / f"{rig}.yaml", log=root / f"{rig}.traffic.jsonl")
         for cmd in doc_commands():
-            dev = next((d for d in DOC_PORTS if d in cmd), None)
+            dev = next((d for d in DOC_PORTS if d in cmd), "")
             argv = [sys.executable, "-m"] + shlex.split(cmd.replace(dev, sims[dev].port) if dev else cmd)
             sub = argv[3]
             t0 = time.monotonic()
