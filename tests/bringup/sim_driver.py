@@ -11,6 +11,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,8 @@ def factory_sim_available() -> bool:
 
 
 class Proc:
-    """A subprocess with unbuffered text pipes and ``expect``."""
+    """A subprocess with unbuffered pipes and ``expect``. Its stderr is drained by a thread all along (a
+    child that writes more than a pipe holds would otherwise block), so ``err`` shows it while it runs."""
 
     def __init__(self, argv: list[str], cwd: Path = ROOT) -> None:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -36,6 +38,28 @@ class Proc:
         self.stdin, self.stdout, self.stderr = self.p.stdin, self.p.stdout, self.p.stderr
         self.out = b""           # read but not yet consumed by ``expect``
         self.transcript = b""    # everything read from stdout
+        self._err_chunks: list[bytes] = []
+        self._err_thread = threading.Thread(target=self._drain_stderr, daemon=True)
+        self._err_thread.start()
+
+    def _drain_stderr(self) -> None:
+        fd = self.stderr.fileno()
+        for chunk in iter(lambda: os.read(fd, 65536), b""):
+            self._err_chunks.append(chunk)
+
+    def err(self) -> str:
+        """Everything the process wrote to stderr so far."""
+        return b"".join(self._err_chunks).decode(errors="replace")
+
+    def _read_some(self, timeout: float) -> bool:
+        """Read what stdout has within ``timeout`` [s]; False at end of file."""
+        r, _, _ = select.select([self.stdout], [], [], timeout)
+        if not r:
+            return True
+        chunk = os.read(self.stdout.fileno(), 65536)
+        self.out += chunk
+        self.transcript += chunk
+        return bool(chunk)
 
     def expect(self, text: str, timeout: float = 60.0) -> str:
         """Read stdout until ``text`` appears; returns everything read up to and including it."""
@@ -43,16 +67,9 @@ class Proc:
         want = text.encode()
         while want not in self.out:
             left = end - time.monotonic()
-            if left <= 0 or self.p.poll() is not None and not select.select([self.stdout], [], [], 0)[0]:
-                raise AssertionError(f"did not see {text!r}; got:\n{self.out.decode(errors='replace')}\n"
-                                     f"stderr:\n{self._err()}")
-            r, _, _ = select.select([self.stdout], [], [], min(left, 0.5))
-            if r:
-                chunk = os.read(self.stdout.fileno(), 65536)
-                if not chunk and self.p.poll() is not None:
-                    continue
-                self.out += chunk
-                self.transcript += chunk
+            if left <= 0 or not self._read_some(min(left, 0.5)):
+                raise AssertionError(f"did not see {text!r} ({'timed out' if left <= 0 else 'it exited'}); "
+                                     f"got:\n{self.out.decode(errors='replace')}\nstderr:\n{self.err()}")
         i = self.out.index(want) + len(want)
         seen, self.out = self.out[:i], self.out[i:]
         return seen.decode(errors="replace")
@@ -61,16 +78,20 @@ class Proc:
         self.stdin.write((line + "\n").encode())
         self.stdin.flush()
 
-    def _err(self) -> str:
-        if self.p.poll() is None:
-            return "(running)"
-        return self.stderr.read().decode(errors="replace")
-
     def wait(self, timeout: float = 60.0) -> tuple[int, str, str]:
-        """Wait for the exit; returns (exit status, the whole stdout, stderr)."""
-        out, err = self.p.communicate(timeout=timeout)
-        self.transcript += out
-        return self.p.returncode, self.transcript.decode(errors="replace"), err.decode(errors="replace")
+        """Wait for the exit; returns (exit status, the whole stdout, stderr). Raises
+        ``subprocess.TimeoutExpired`` when it has not ended within ``timeout`` [s]."""
+        end = time.monotonic() + timeout
+        try:
+            self.stdin.close()          # as communicate() does: a question now reads end of input
+        except OSError:
+            pass
+        while self._read_some(max(0.0, min(end - time.monotonic(), 0.5))):
+            if time.monotonic() >= end:
+                raise subprocess.TimeoutExpired(self.p.args, timeout)
+        self.p.wait(timeout=max(0.1, end - time.monotonic()))
+        self._err_thread.join(timeout=5)
+        return self.p.returncode, self.transcript.decode(errors="replace"), self.err()
 
     def stop(self) -> None:
         if self.p.poll() is None:
@@ -140,11 +161,12 @@ class FactorySim(Proc):
             time.sleep(0.05)
 
 
-def patient_buses(rig: Path, timeout_ms: int = 100) -> None:
+def patient_buses(rig: Path, timeout_ms: int = 500) -> None:
     """Give every bus of the rig file ``rig`` a reply timeout of ``timeout_ms`` (a test budget: the
-    simulator is another process on a loaded 2-core machine, and a 20 ms timeout there reads as every servo
-    dropping out at once). The rig files' buses are one flow mapping per line."""
-    import re
+    simulator is another process on a loaded 2-core machine; a 20 ms timeout there reads as every servo
+    dropping out at once, and so did 100 ms for ``puppet run`` over the pty at load 8). A budget costs
+    nothing while the replies come; the product's own timeouts are unchanged. The rig files' buses are one
+    flow mapping per line."""
     lines = rig.read_text().splitlines(keepends=True)
     for i, line in enumerate(lines):
         if re.match(r"\s+[\w-]+: \{driver: ", line):
