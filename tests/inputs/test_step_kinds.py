@@ -48,11 +48,12 @@ def test_a_type_checker_flags_a_kind_without_a_branch(tmp_path):
     assert branch in source
     pkg = tmp_path / "puppet"
     shutil.copytree(ROOT / "puppet", pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    (pkg / "motion" / "compile.py").write_text(source.replace(branch, ""))
-    out, _, status = api.run(["--follow-imports=silent", "--ignore-missing-imports", "--no-incremental",
-                              "--python-version", "3.11", str(pkg / "motion" / "compile.py")])
-    assert status == 1 and 'Argument 1 to "assert_never" has incompatible type "HoldStep"' in out, out
-    (pkg / "motion" / "compile.py").write_text(source)
-    out, _, status = api.run(["--follow-imports=silent", "--ignore-missing-imports", "--no-incremental",
-                              "--python-version", "3.11", str(pkg / "motion" / "compile.py")])
+    # the unchanged copy first: clean; its cache (numpy and the rest of puppet, in tmp) makes the second
+    # run re-check only compile.py, whose text changed
+    args = ["--follow-imports=silent", "--ignore-missing-imports", "--cache-dir", str(tmp_path / "mypy-cache"),
+            "--python-version", "3.11", str(pkg / "motion" / "compile.py")]
+    out, _, status = api.run(args)
     assert status == 0, out
+    (pkg / "motion" / "compile.py").write_text(source.replace(branch, ""))
+    out, _, status = api.run(args)
+    assert status == 1 and 'Argument 1 to "assert_never" has incompatible type "HoldStep"' in out, out
