@@ -25,7 +25,7 @@ Guarantees, per servo-driven DoF:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -37,6 +37,7 @@ if TYPE_CHECKING:
 
 #: longest time step [s] the slew limiter credits between two frames
 MAX_STEP = 0.1
+
 
 
 @dataclass(frozen=True)
@@ -186,6 +187,42 @@ def _braking_speed(distance: float, amax: float, dt: float) -> float:
     return k * u + min(max(r, 0.0), u)
 
 
+class _Table:
+    """The per-DoF constants of the frame, in the order of ``names`` (built once per set of limits): the frame
+    loop reads them from one tuple per DoF instead of from dataclass attributes and method calls."""
+
+    def __init__(self, limits: Mapping[str, DofLimit]) -> None:
+        self.names = tuple(limits)
+        self.index = {d: i for i, d in enumerate(self.names)}
+        self.lower = [limits[d].lower for d in self.names]
+        self.upper = [limits[d].upper for d in self.names]
+        #: per DoF: (lower, upper, max_velocity, -max_velocity, max_acceleration, acceleration limited, no rate
+        #: limit at all, zero, scale, tick_lo, tick_hi, lowest and highest tick of the servo)
+        self.rows = [(lim.lower, lim.upper, lim.max_velocity, -lim.max_velocity, lim.max_acceleration,
+                      math.isfinite(lim.max_acceleration),
+                      not math.isfinite(lim.max_velocity) and not math.isfinite(lim.max_acceleration),
+                      lim.mapping.zero, lim.mapping.scale, lim.tick_lo, lim.tick_hi,
+                      lim.mapping.model.position[0], lim.mapping.model.position[1])
+                     for lim in (limits[d] for d in self.names)]
+
+
+class _LimitTable(dict):  # type: ignore[type-arg]
+    """``SafetyLayer.limits``: a dict of DoF -> DofLimit whose changes (the runtime adopting a servo's
+    narrower range) tell the layer to rebuild its arrays."""
+
+    def __init__(self, limits: Mapping[str, DofLimit], changed: Callable[[], None]) -> None:
+        super().__init__(limits)
+        self._changed = changed
+
+    def __setitem__(self, key: str, value: DofLimit) -> None:
+        super().__setitem__(key, value)
+        self._changed()
+
+    def __delitem__(self, key: str) -> None:
+        super().__delitem__(key)
+        self._changed()
+
+
 @dataclass
 class SafeFrame:
     """The outcome of one frame through the safety layer.
@@ -208,17 +245,42 @@ class SafetyLayer:
 
     def __init__(self, limits: Mapping[str, DofLimit], startup_duration: float = 1.0) -> None:
         """``limits``: DoF -> DofLimit; ``startup_duration``: minimum ramp-in time [s]."""
-        self.limits = dict(limits)
+        self._tab: _Table | None = None
+        self.limits = limits
         self.startup_duration = max(float(startup_duration), 0.0)
-        self._goal: dict[str, float] = {}
-        self._vel: dict[str, float] = {}
-        self._want: dict[str, float] | None = None
+        # the state, per DoF in the order of ``_names`` (set by ``start``)
+        self._names: tuple[str, ...] = ()
+        self._goal: list[float] = []              # goals of the last frame [rad or m]
+        self._vel: list[float] = []               # their velocities [unit/s]
+        self._want: list[float] | None = None     # the last frame's (ramped) targets [rad or m]
         self._t: float | None = None
         self._sent: float | None = None           # when the last frame's write returned [s]
-        self._origin: dict[str, float] = {}       # DoF -> where its ramp-in started [rad or m]
-        self._ramp_elapsed: dict[str, float | None] = {}   # DoF -> ramp time credited so far [s] (None: pending)
+        self._origin: dict[int, float] = {}       # DoF index -> where its ramp-in started [rad or m]
+        self._ramp_elapsed: dict[int, float | None] = {}   # DoF index -> ramp time credited [s] (None: pending)
         self._estop = False
         self._started = False
+
+    @property
+    def limits(self) -> dict[str, DofLimit]:
+        """DoF -> DofLimit (replacing an entry before ``start`` is how the runtime narrows a DoF)."""
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits: Mapping[str, DofLimit]) -> None:
+        self._limits: dict[str, DofLimit] = _LimitTable(limits, self._stale)
+        self._tab = None
+
+    def _stale(self) -> None:
+        self._tab = None
+
+    def _table(self) -> _Table:
+        tab = self._tab
+        if tab is None:
+            tab = self._tab = _Table(self._limits)
+            if self._started and tab.names != self._names:
+                raise SafetyError("the servo-driven DoFs changed after start-up: start again from present "
+                                  "positions")
+        return tab
 
     # --- state -------------------------------------------------------------------------------------
     @property
@@ -238,7 +300,7 @@ class SafetyLayer:
 
     def last_goals(self) -> dict[str, float]:
         """The goals of the last frame [rad or m] (the start-up positions before any frame)."""
-        return dict(self._goal)
+        return dict(zip(self._names, self._goal))
 
     def start(self, present: Mapping[str, float]) -> dict[str, int]:
         """Begin (or restart) from the present positions [rad or m]: the next frames ramp from there over at
@@ -250,20 +312,24 @@ class SafetyLayer:
         if missing:
             raise SafetyError(f"start-up needs the present position of every DoF; missing: "
                               f"{', '.join(sorted(missing))}")
-        self._goal = {d: self.limits[d].reachable(float(v)) for d, v in present.items()}
-        self._vel = {d: 0.0 for d in self._goal}
-        self._origin = dict(self._goal)
-        self._ramp_elapsed = {d: None for d in self._goal}
+        goal = {d: self.limits[d].reachable(float(v)) for d, v in present.items()}
+        self._started = False                   # the DoF set may be new: nothing to check it against
+        tab = self._table()
+        self._names = tab.names
+        self._goal = [goal[d] for d in tab.names]
+        self._vel = [0.0] * len(tab.names)
+        self._origin = dict(enumerate(self._goal))
+        self._ramp_elapsed = dict.fromkeys(self._origin)
         self._want = None
         self._t = None
         self._sent = None
         self._started = True
-        return {d: self.limits[d].hold_ticks(q) for d, q in self._goal.items()}
+        return {d: self.limits[d].hold_ticks(q) for d, q in goal.items()}
 
     def outside(self) -> dict[str, float]:
         """DoF -> current goal [rad or m] for the DoFs whose goal is still outside their limits (brought in
         from a start outside them)."""
-        return {d: q for d, q in self._goal.items()
+        return {d: q for d, q in zip(self._names, self._goal)
                 if not self.limits[d].lower - 1e-12 <= q <= self.limits[d].upper + 1e-12}
 
     def rejoin(self, dof: str, present: float) -> int:
@@ -274,12 +340,13 @@ class SafetyLayer:
         if not self._started:
             raise SafetyError("the safety layer has not been started from present positions")
         q = self.limits[dof].reachable(float(present))
-        self._goal[dof] = q
-        self._vel[dof] = 0.0
-        self._origin[dof] = q
-        self._ramp_elapsed[dof] = None
+        i = self._table().index[dof]
+        self._goal[i] = q
+        self._vel[i] = 0.0
+        self._origin[i] = q
+        self._ramp_elapsed[i] = None
         if self._want is not None:
-            self._want[dof] = q
+            self._want[i] = q
         return self.limits[dof].hold_ticks(q)
 
     def sent(self, t: float) -> None:
@@ -310,91 +377,171 @@ class SafetyLayer:
             raise SafetyError("the safety layer has not been started from present positions")
         self._check_names(target)
         check_finite(target)
+        tab = self._table()
         dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), MAX_STEP)
         # the window since the previous frame actually went out (<= dt): the hard cap on this step's size
         window = dt if self._sent is None else min(max(t - self._sent, 0.0), dt)
         if self._t is None or t > self._t:
             self._t = t
+        names = tab.names
         frame = SafeFrame({}, {})
         # DoFs left out keep their goal (one outside its limits after a start there is still brought in)
-        wanted = {d: self.limits[d].clamp(q) for d, q in self._goal.items()}
+        lower, upper = tab.lower, tab.upper
+        wanted = [min(max(q, lo), hi) for q, lo, hi in zip(self._goal, lower, upper)]
+        index = tab.index
         for d, v in target.items():
-            c = self.limits[d].clamp(float(v))
-            if c != float(v):
+            i = index[d]
+            fv = float(v)
+            lo, hi = lower[i], upper[i]
+            c = lo if lo > fv else fv           # min(max(fv, lo), hi), ties as the builtins
+            c = hi if hi < c else c
+            if c != fv:
                 frame.clamped.add(d)
-            wanted[d] = c
+            wanted[i] = c
         if self._origin:
-            wanted = self._apply_ramp(wanted, dt, frame)
+            self._apply_ramp(wanted, dt, frame)
         previous = self._want
         self._want = wanted
-        for d, lim in self.limits.items():
-            v_target = (wanted[d] - previous[d]) / dt if previous is not None and dt > 0 else 0.0
-            q, v = self._slew(lim, self._goal[d], self._vel[d], wanted[d], v_target, dt)
-            cap = lim.max_velocity * window
-            if abs(q - self._goal[d]) > cap:            # only binds when the previous frame went out late
-                q = self._goal[d] + math.copysign(cap, q - self._goal[d])
-            if abs(q - wanted[d]) > 1e-12:
-                frame.slew_limited.add(d)
-            self._vel[d] = (q - self._goal[d]) / dt if dt > 0 else 0.0
-            self._goal[d] = q
-            frame.goals[d] = q
-            frame.ticks[d] = lim.hold_ticks(q)
+        goals, ticks = self._frame(tab, wanted, previous, dt, window, frame.slew_limited)
+        frame.goals = dict(zip(names, goals))
+        frame.ticks = dict(zip(names, ticks))
         return frame
 
-    def _apply_ramp(self, wanted: dict[str, float], dt: float, frame: SafeFrame) -> dict[str, float]:
+    def _frame(self, tab: _Table, wanted: list[float], previous: list[float] | None, dt: float, window: float,
+               limited: set[str]) -> tuple[list[float], list[int]]:
+        """Every DoF's goal and tick of one frame (the slew limiter ``_slew``, the send-time cap, the tick grid
+        ``DofLimit.hold_ticks``) and the new goal/velocity state.
+
+        One Python loop with the formulas of ``_slew``, ``_braking_speed`` and ``_stopping_distance`` written
+        out, term for term in the same order, so each goal is the same float, bit for bit (no call per DoF and
+        formula: this is the runtime's per-frame cost). ``min``/``max`` are written as comparisons that keep
+        the first argument on a tie, as the builtins do (only the sign of a zero could tell)."""
+        goals: list[float] = []
+        ticks: list[int] = []
+        old, vel = self._goal, self._vel
+        new_vel: list[float] = []
+        names = tab.names
+        sqrt, floor, copysign = math.sqrt, math.floor, math.copysign
+        for i, (lo, hi, vmax, nvmax, amax, alim, free, zero, scale, tick_lo, tick_hi, pos_lo, pos_hi) in \
+                enumerate(tab.rows):
+            g = old[i]
+            want = wanted[i]
+            if dt <= 0:
+                q = g                              # no time credited: the goal stays
+            elif free:
+                q = want
+            else:
+                v_target = (want - previous[i]) / dt if previous is not None else 0.0
+                x = nvmax if nvmax > v_target else v_target
+                v_ff = vmax if vmax < x else x
+                e = want - (g + v_ff * dt)         # the gap left after moving with the target for this step
+                gap = abs(e)
+                x = gap / dt
+                if alim:
+                    u = amax * dt
+                    steps = gap / dt
+                    k = floor((sqrt(1.0 + 8.0 * steps / u) - 1.0) / 2.0)
+                    r = (steps - u * k * (k + 1) / 2.0) / (k + 1)
+                    r = 0.0 if r < 0.0 else r
+                    brake = k * u + (u if u < r else r)
+                    closing = x if x < brake else brake
+                    v_des = v_ff + copysign(closing, e)
+                    # never aim past where the target itself could stop: lag, not overshoot
+                    speed = abs(v_ff)
+                    if speed == 0.0:
+                        coast = 0.0
+                    else:
+                        n = floor(speed / u)
+                        r = speed - n * u
+                        coast = dt * (n + 1) * (r + n * u / 2.0)
+                    stop = want + copysign(coast, v_ff) - g
+                    if v_des * stop > 0:
+                        steps = abs(stop) / dt
+                        k = floor((sqrt(1.0 + 8.0 * steps / u) - 1.0) / 2.0)
+                        r = (steps - u * k * (k + 1) / 2.0) / (k + 1)
+                        r = 0.0 if r < 0.0 else r
+                        brake = k * u + (u if u < r else r)
+                        x = abs(v_des)
+                        v_des = copysign(brake if brake < x else x, v_des)
+                    elif v_des != 0.0:
+                        v_des = 0.0
+                    x = vel[i] - u                 # the acceleration window
+                    v_des = x if x > v_des else v_des
+                    x = vel[i] + u
+                    v_des = x if x < v_des else v_des
+                else:                              # no acceleration limit: braking speeds are infinite
+                    v_des = v_ff + copysign(x, e)
+                    stop = want + copysign(0.0, v_ff) - g
+                    if not v_des * stop > 0 and v_des != 0.0:
+                        v_des = 0.0
+                v_des = nvmax if nvmax > v_des else v_des
+                v_des = vmax if vmax < v_des else v_des
+                if v_des > 0 or v_des < 0:         # the walls: position limits beat the acceleration window
+                    room = hi - g if v_des > 0 else g - lo
+                    if room < 0:
+                        v_des = 0.0
+                    else:
+                        if alim:
+                            steps = room / dt
+                            k = floor((sqrt(1.0 + 8.0 * steps / u) - 1.0) / 2.0)
+                            r = (steps - u * k * (k + 1) / 2.0) / (k + 1)
+                            r = 0.0 if r < 0.0 else r
+                            brake = k * u + (u if u < r else r)
+                        else:
+                            brake = math.inf
+                        x = room / dt
+                        if v_des > 0:
+                            v_des = brake if brake < v_des else v_des
+                            v_des = x if x < v_des else v_des
+                        else:
+                            brake, x = -brake, -room / dt
+                            v_des = brake if brake > v_des else v_des
+                            v_des = x if x > v_des else v_des
+                # a goal outside the limits (a start outside them) may only move inwards; inside, it stays in
+                x = g + v_des * dt
+                y = g if g < lo else lo
+                x = y if y > x else x
+                y = g if g > hi else hi
+                q = y if y < x else x
+            cap = vmax * window
+            if abs(q - g) > cap:                   # only binds when the previous frame went out late
+                q = g + copysign(cap, q - g)
+            if abs(q - want) > 1e-12:
+                limited.add(names[i])
+            new_vel.append((q - g) / dt if dt > 0 else 0.0)
+            goals.append(q)
+            raw = round(zero + scale * q)
+            if lo <= q <= hi:
+                raw = tick_lo if tick_lo > raw else raw
+                ticks.append(tick_hi if tick_hi < raw else raw)
+            else:
+                raw = pos_lo if pos_lo > raw else raw
+                ticks.append(pos_hi if pos_hi < raw else raw)
+        self._goal = goals
+        self._vel = new_vel
+        return goals, ticks
+
+    def _apply_ramp(self, wanted: list[float], dt: float, frame: SafeFrame) -> None:
         # each ramping DoF advances by the credited step min(t - t_prev, MAX_STEP), not by the clock: a
         # stalled caller (or a clock that jumps) cannot skip it
-        out = dict(wanted)
-        for d in list(self._origin):
-            elapsed = self._ramp_elapsed.get(d)
+        names = self._names
+        for i in list(self._origin):
+            elapsed = self._ramp_elapsed.get(i)
             elapsed = 0.0 if elapsed is None else elapsed + dt
-            self._ramp_elapsed[d] = elapsed
+            self._ramp_elapsed[i] = elapsed
             s = 1.0 if self.startup_duration <= 0 else smoothstep(elapsed / self.startup_duration)
             if s >= 1.0:
-                del self._origin[d]
-                self._ramp_elapsed.pop(d, None)
+                del self._origin[i]
+                self._ramp_elapsed.pop(i, None)
                 continue
-            o = self._origin[d]
-            out[d] = o + s * (wanted[d] - o)
-            if abs(out[d] - wanted[d]) > 1e-12:
-                frame.slew_limited.add(d)
-        return out
-
-    @staticmethod
-    def _slew(lim: DofLimit, q: float, v: float, want: float, v_target: float, dt: float) -> tuple[float, float]:
-        """Advance goal ``q`` (velocity ``v``) toward ``want`` (moving at ``v_target``) within the rate limits
-        over ``dt``. The goal follows the target's velocity and closes the gap at a speed from which it can
-        still stop on the target, never aiming past the point where the target itself could stop; it never
-        heads for a limit faster than it can stop at that limit."""
-        if dt <= 0:
-            return q, v
-        vmax, amax = lim.max_velocity, lim.max_acceleration
-        if not math.isfinite(vmax) and not math.isfinite(amax):
-            return want, (want - q) / dt
-        v_ff = min(max(v_target, -vmax), vmax)
-        e = want - (q + v_ff * dt)  # the gap left after moving with the target for this step
-        closing = min(_braking_speed(abs(e), amax, dt), abs(e) / dt)
-        v_des = v_ff + math.copysign(closing, e)
-        # never aim past where the target itself could stop: an infeasible target costs lag, not overshoot
-        stop = want + math.copysign(_stopping_distance(v_ff, amax, dt), v_ff) - q
-        if v_des * stop > 0:
-            v_des = math.copysign(min(abs(v_des), _braking_speed(abs(stop), amax, dt)), v_des)
-        elif v_des != 0.0:
-            v_des = 0.0
-        if math.isfinite(amax):
-            v_des = min(max(v_des, v - amax * dt), v + amax * dt)
-        v_des = min(max(v_des, -vmax), vmax)
-        if v_des > 0:  # the walls: position limits beat the acceleration window
-            room = lim.upper - q
-            v_des = 0.0 if room < 0 else min(v_des, _braking_speed(room, amax, dt), room / dt)
-        elif v_des < 0:
-            room = q - lim.lower
-            v_des = 0.0 if room < 0 else max(v_des, -_braking_speed(room, amax, dt), -room / dt)
-        # a goal outside the limits (a start outside them) may only move inwards; inside, it stays inside
-        q_new = min(max(q + v_des * dt, min(lim.lower, q)), max(lim.upper, q))
-        return q_new, v_des
+            o = self._origin[i]
+            w = o + s * (wanted[i] - o)
+            if abs(w - wanted[i]) > 1e-12:
+                frame.slew_limited.add(names[i])
+            wanted[i] = w
 
     def _check_names(self, values: Mapping[str, float]) -> None:
+        limits = self._limits
         for d in values:
-            if d not in self.limits:
-                raise UnknownNameError("servo-driven DoF", d, self.limits)
+            if d not in limits:
+                raise UnknownNameError("servo-driven DoF", d, limits)
