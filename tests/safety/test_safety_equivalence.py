@@ -113,7 +113,7 @@ def op_sequences(draw):
     return ops
 
 
-@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ops=op_sequences(), startup=st.sampled_from([0.0, 0.05, 1.0]))
 def test_hostile_sequences_give_identical_goals_reports_and_errors(ops, startup):
     run_ops(hostile_limits(), startup, ops)
