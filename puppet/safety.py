@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from puppet.errors import EmergencyStop, SafetyError, UnknownNameError
 from puppet.servos.units import JointMapping
@@ -208,7 +208,7 @@ class _Table:
 
 class _LimitTable(dict):  # type: ignore[type-arg]
     """``SafetyLayer.limits``: a dict of DoF -> DofLimit whose changes (the runtime adopting a servo's
-    narrower range) tell the layer to rebuild its arrays."""
+    narrower range) tell the layer to rebuild its table of constants."""
 
     def __init__(self, limits: Mapping[str, DofLimit], changed: Callable[[], None]) -> None:
         super().__init__(limits)
@@ -221,6 +221,22 @@ class _LimitTable(dict):  # type: ignore[type-arg]
     def __delitem__(self, key: str) -> None:
         super().__delitem__(key)
         self._changed()
+
+    def _mutator(name: str) -> Any:  # type: ignore[misc]  # noqa: N805 - builds the methods below
+        def method(self: "_LimitTable", *args: Any, **kwargs: Any) -> Any:
+            out = getattr(dict, name)(self, *args, **kwargs)
+            self._changed()
+            return out
+        method.__name__ = name
+        return method
+
+    update = _mutator("update")
+    pop = _mutator("pop")
+    popitem = _mutator("popitem")
+    clear = _mutator("clear")
+    setdefault = _mutator("setdefault")
+    __ior__ = _mutator("__ior__")
+    del _mutator
 
 
 @dataclass
