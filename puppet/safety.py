@@ -446,6 +446,8 @@ class SafetyLayer:
                 q = g                              # no time credited: the goal stays
             elif free:
                 q = want
+            elif want == g and vel[i] == 0.0 and (previous is None or previous[i] == want):
+                q = g + 0.0                        # at rest on a target at rest: what the formulas give
             else:
                 v_target = (want - previous[i]) / dt if previous is not None else 0.0
                 x = nvmax if nvmax > v_target else v_target

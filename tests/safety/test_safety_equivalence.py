@@ -182,3 +182,19 @@ def test_limits_replaced_before_start_are_used_like_the_reference():
     for k in range(1, 60):
         assert_same(new, ref, "step", {"a": 2.0, "b": -1.0}, 0.02 * k)
     assert new.last_goals()["a"] == pytest.approx(0.1, abs=1e-3)
+
+
+def test_dofs_at_rest_among_moving_ones_and_arriving_on_their_targets():
+    """Most DoFs of a rig hold still while a few move (the quickstart): held targets, targets reached exactly
+    (on a limit, and inside), left out, then moved again; zeros of both signs."""
+    lims = hostile_limits()
+    ops = [("start", {d: (-0.0 if k % 2 else 0.0) for k, d in enumerate(lims)})]
+    t = 0.0
+    for k in range(500):
+        t += 0.02 if k % 7 else 0.013
+        tgt = {"a": 0.3 if k < 200 else math.sin(t), "b": -0.0, "c": 50.0, "d": 0.25 if k < 300 else -0.25}
+        if k % 5 == 0:
+            tgt.pop("c")
+        ops.append(("step", tgt, t))
+        ops.append(("sent", t + 0.001))
+    assert run_ops(lims, 0.2, ops) == 500
