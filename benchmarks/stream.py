@@ -5,7 +5,8 @@ Two measurements, each repeated ``--repeats`` times with the two implementations
 so a change of machine load hits both alike; every figure is min–max over the repeats, CPU time of this
 process (``time.process_time``):
 * ``step``: ``SafetyLayer.step`` + ``sent`` alone, 6 / 16 / 32 XL430 DoFs, a sine target on every DoF
-  (360 deg/s, 5000 deg/s^2 limits), µs per frame, and the ratio new / previous;
+  (360 deg/s, 5000 deg/s^2 limits), and the marionette rig's 24 DoFs with 6 moving, µs per frame, and the
+  ratio new / previous;
 * ``stream``: ``LiveRig.stream`` at the bus's rate limit on 16 XL430 at 1 Mbps, the simulator in its own
   process on a pty (``python -m firmware_sim``, realistic timing), ms of CPU per frame, and the share of it
   spent in the safety layer's ``step`` (timed around each call), with the live rig's layer and with the
@@ -32,19 +33,26 @@ from bus import rig_text, span, start_sim, uptime  # noqa: E402
 from safety_reference import ReferenceSafetyLayer  # noqa: E402
 
 import puppet  # noqa: E402
-from puppet.safety import SafetyLayer, make_limit  # noqa: E402
+from puppet.safety import SafetyLayer, limits_from_rig, make_limit  # noqa: E402
 from puppet.servos import JointMapping, get_model  # noqa: E402
 
 IMPLS: dict[str, Any] = {"previous": ReferenceSafetyLayer, "now": SafetyLayer}
 
 
-def step_cost(n: int, frames: int, repeats: int) -> dict[str, list[float]]:
-    """µs of CPU per ``step`` + ``sent`` with ``n`` DoFs, per implementation, one value per repeat."""
+def step_cost(n: int, frames: int, repeats: int, moving: int | None = None) -> dict[str, list[float]]:
+    """µs of CPU per ``step`` + ``sent`` with ``n`` XL430 DoFs (or, with ``moving``, the marionette rig's
+    DoFs of which the first ``moving`` follow a sine and the others hold), per implementation, one value per
+    repeat."""
     m = get_model("XL430-W250")
     r = math.radians
-    lims = {f"j{i}": make_limit(f"j{i}", JointMapping(m, 2048.0), r(-90), r(90), r(360), r(5000))
-            for i in range(n)}
-    targets = [{d: 0.3 * math.sin(2 * k * 0.004 + i) for i, d in enumerate(lims)} for k in range(frames)]
+    if moving is None:
+        lims = {f"j{i}": make_limit(f"j{i}", JointMapping(m, 2048.0), r(-90), r(90), r(360), r(5000))
+                for i in range(n)}
+        moving = n
+    else:
+        lims = limits_from_rig(puppet.load_rig(ROOT / "configs" / "rigs" / "marionette.yaml"))
+    targets = [{d: 0.3 * math.sin(2 * k * 0.004 + i) if i < moving else 0.1 for i, d in enumerate(lims)}
+               for k in range(frames)]
     out: dict[str, list[float]] = {name: [] for name in IMPLS}
     for _ in range(repeats):
         for name, cls in IMPLS.items():
@@ -123,10 +131,13 @@ def main() -> None:
     print(f"uptime before: {uptime()}")
     print(f"SafetyLayer.step + sent, CPU µs per frame, min–max over {args.repeats} interleaved repeats")
     print(f"{'DoFs':>5} {'previous':>14} {'now':>14} {'now / previous':>16}")
-    for n in (6, 16, 32):
-        res = step_cost(n, args.frames, args.repeats)
+    for n, moving in ((6, None), (16, None), (32, None), (24, 6)):
+        res = step_cost(n, args.frames, args.repeats, moving)
         ratios = [a / b for a, b in zip(res["now"], res["previous"])]
-        print(f"{n:>5} {span(res['previous'], '.1f'):>14} {span(res['now'], '.1f'):>14} {span(ratios, '.2f'):>16}")
+        label = f"{n}" if moving is None else f"{n}*"
+        print(f"{label:>5} {span(res['previous'], '.1f'):>14} {span(res['now'], '.1f'):>14} "
+              f"{span(ratios, '.2f'):>16}")
+    print("  * the marionette rig's 24 DoFs, 6 of them moving, the others holding (the quickstart's shape)")
     print(f"LiveRig.stream, 16 XL430, 1 Mbps, pty simulator, {args.frames} frames at the rate limit, "
           f"min–max over {args.repeats} interleaved repeats")
     res2 = stream_cost(args.frames, args.repeats)
