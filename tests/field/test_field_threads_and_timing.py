@@ -2,6 +2,7 @@
 time goals actually reach the bus, however late a frame goes out."""
 from __future__ import annotations
 
+import dataclasses
 import random
 import threading
 import time
@@ -30,7 +31,10 @@ def _backtrack(seen, bus, sid):
 
 
 def test_two_threads_closing_run_one_exit_sequence():
+    # a patient Bus Watchdog (2.54 s, the register's largest): what is checked is one exit sequence, not
+    # the keepalive, whose worst idle gap (half the 0.5 s watchdog) a loaded CI machine once stretched past it
     rig = puppet.load_rig(RIGS / "marionette.yaml")
+    rig = dataclasses.replace(rig, safety=dataclasses.replace(rig.safety, watchdog=2.54))
     live = puppet.connect(rig, start=True)
     dof = "right_elbow"
     s = rig.servos[dof]
