@@ -6,6 +6,7 @@ Run from the repository root (``pip install -e '.[bench]'`` for the baselines an
     python benchmarks/ik.py --suite clip             # marionette clip: solve_ik per frame vs solve_ik_batch
     python benchmarks/ik.py --suite classic          # the built-in arms and the marionette vs ikpy/pinocchio
     python benchmarks/ik.py --suite aim --n 300      # aim targets (Aim) against full poses, same q, same run
+    python benchmarks/ik.py --suite overhead --n 100 # per-call cost of solve_ik: exact seed, one iteration
     python benchmarks/ik.py --n 50                   # everything, quicker
 
 Cases: a Panda-like 7-DoF arm (position and pose targets), a UR5-like 6-DoF arm (pose targets), the
@@ -784,8 +785,8 @@ def run_aim(n: int, seed: int) -> None:
                         F = sk.frame(r.q, eff)
                         good = aim_angle(F[:3, :3], F[:3, 3], aim) <= OTOL
                         if not label.startswith("aim"):
-                            good = rotation_angle(F[:3, :3], T[:3, :3]) <= OTOL and \
-                                np.linalg.norm(F[:3, 3] - T[:3, 3]) <= PTOL
+                            good = bool(rotation_angle(F[:3, :3], T[:3, :3]) <= OTOL) and \
+                                bool(np.linalg.norm(F[:3, 3] - T[:3, 3]) <= PTOL)
                         good = good and bool(np.all(r.q >= sk.lower) and np.all(r.q <= sk.upper))
                         stats[label][2] = ok = ok + good
             base = float(np.median(stats["aim"][0]))
@@ -796,6 +797,83 @@ def run_aim(n: int, seed: int) -> None:
                       f"{np.percentile(t, 95):.3f} | {np.mean(its):.1f} | {np.median(t) / (base * 1e3):.2f} |")
 
 
+# ------------------------------------------------------------------------------------------- per-call cost
+def run_overhead(n: int, seed: int, repeats: int) -> None:
+    """Issue 13's per-call figures on the Panda URDF (example-robot-data; the built-in Panda-like arm
+    without it): an exact-seed call (q0 is the answer: no iteration, the fixed cost of a call), a tracking
+    call (the answer + U(-0.05, 0.05) rad) and the cost of one iteration = (tracking - exact) / its
+    iterations, per target. Each figure per target is the fastest of ``repeats`` calls (the noise of a
+    loaded machine only adds); the table gives the median over the targets, and for the compiled path the
+    split of an exact-seed call into its parts (each timed alone, so the parts need not add up)."""
+    from puppet.kinematics import ik as ik_module
+    cases = real_cases()
+    panda = next((c for c in cases if c.name == "Panda"), None)
+    if panda is not None:
+        sk, tip, idx, name = panda.skeleton, panda.tip, chain_dofs(panda), "Panda URDF"
+    else:
+        sk, tip, name = panda_arm(), "hand", "Panda-like arm (example-robot-data not installed)"
+        idx = sk.chain([tip]).dofs.copy()
+    rng = np.random.default_rng(seed)
+    work = []
+    for _ in range(n):
+        q = sk.neutral()
+        q[idx] = random_q(sk, rng)[idx]
+        near = sk.clip(q + np.where(np.isin(np.arange(sk.n), idx), rng.uniform(-0.05, 0.05, sk.n), 0.0))
+        work.append((sk.frame(q, tip), q, near))
+
+    def fastest(f, *args, **kwargs) -> float:
+        best = math.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f(*args, **kwargs)
+            best = min(best, time.perf_counter() - t0)
+        return best * 1e6
+
+    print(f"\nPer-call cost, {name}, pose targets, {n} targets, fastest of {repeats} calls each, median over the "
+          "targets [us]\n")
+    print("| path | exact seed | tracking | iterations (mean) | one iteration |")
+    print("|---|---:|---:|---:|---:|")
+    for backend in (["auto", "numpy"] if _compiled() else ["numpy"]):
+        solve_ik(sk, {tip: work[0][0]}, q0=work[0][1], backend=backend)        # (load the kernel first)
+        exact, track, per_it, its = [], [], [], []
+        gc.collect()
+        gc.disable()
+        try:
+            for T, q, near in work:
+                te = fastest(solve_ik, sk, {tip: T}, q0=q, backend=backend)
+                tt = fastest(solve_ik, sk, {tip: T}, q0=near, backend=backend)
+                it = solve_ik(sk, {tip: T}, q0=near, backend=backend).iterations
+                exact.append(te)
+                track.append(tt)
+                its.append(it)
+                if it:
+                    per_it.append((tt - te) / it)
+        finally:
+            gc.enable()
+        label = "compiled kernel" if backend == "auto" else "numpy"
+        print(f"| {label} | {np.median(exact):.1f} | {np.median(track):.1f} | {np.mean(its):.2f} | "
+              f"{np.median(per_it):.1f} |")
+    if not _compiled():
+        return
+    opts = ik_module._DEFAULT_OPTIONS
+    parts: dict[str, list[float]] = {"target parsing": [], "solver set-up": [], "attempt (kernel call + "
+                                     "its arrays)": [], "result building (the rest)": []}
+    for T, q, _ in work:
+        targets = {tip: T}
+        pb = ik_module._parse_targets(sk, targets, opts)
+        solver = ik_module._Solver(sk, pb, opts, sk.rest, q)
+        qk = q[solver.dofs]
+        total = fastest(solve_ik, sk, targets, q0=q)
+        a = fastest(ik_module._parse_targets, sk, targets, opts)
+        b = fastest(ik_module._Solver, sk, pb, opts, sk.rest, q)
+        c = fastest(solver.attempt, qk, opts.max_iterations)
+        for key, v in zip(parts, (a, b, c, total - a - b - c)):
+            parts[key].append(v)
+    print("\nSplit of an exact-seed call on the compiled path (median over the targets [us]): "
+          + ", ".join(f"{k} {np.median(v):.1f}" for k, v in parts.items()))
+
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200, help="targets per case (default 200)")
@@ -803,13 +881,16 @@ def main() -> int:
     ap.add_argument("--no-ikpy", action="store_true", help="skip ikpy")
     ap.add_argument("--no-pinocchio", action="store_true", help="skip pinocchio")
     ap.add_argument("--case", help="only the cases whose name contains this text (e.g. '7-DoF arm, position')")
-    ap.add_argument("--suite", choices=["real", "clip", "classic", "aim", "all"], default="all",
+    ap.add_argument("--suite", choices=["real", "clip", "classic", "aim", "overhead", "all"], default="all",
                     help="real: example-robot-data URDFs vs TRAC-IK/placo/ikpy (issue 13); clip: marionette clip, "
-                    "solve_ik vs solve_ik_batch; classic: the built-in arms and the marionette vs ikpy/pinocchio")
+                    "solve_ik vs solve_ik_batch; classic: the built-in arms and the marionette vs ikpy/pinocchio; "
+                    "overhead: the per-call cost of solve_ik (exact seed, one iteration)")
     ap.add_argument("--skip", default="", help="comma-separated baselines to leave out of the real suite "
                     "(trac-ik, placo, ikpy)")
     ap.add_argument("--frames", type=int, default=1000, help="clip length (default 1000)")
     ap.add_argument("--repeats", type=int, default=3, help="clip runs (default 3)")
+    ap.add_argument("--calls", type=int, default=20, help="overhead suite: calls per target, the fastest "
+                    "counts (default 20)")
     ap.add_argument("--step", choices=["normal", "svd"], default="normal",
                     help="solve_ik's damped step: normal equations (default) or the SVD form")
     args = ap.parse_args()
@@ -856,6 +937,8 @@ def main() -> int:
         report(results, args.n)
     if args.suite in ("aim", "all"):
         run_aim(args.n, args.seed)
+    if args.suite in ("overhead", "all"):
+        run_overhead(args.n, args.seed, args.calls)
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} (1/5/15 min)")
     return 0
 

@@ -80,26 +80,26 @@ def log3(m00, m01, m02, m10, m11, m12, m20, m21, m22):  # pragma: no cover - com
         f = 0.5 if s < 1e-9 else 0.5 * theta / s
         return f * vx, f * vy, f * vz
     one_c = 1.0 - c
-    d = (m00, m11, m22)
-    i = 0
-    best = -1.0
-    for j in range(3):
-        a2 = max((d[j] - c) / one_c, 0.0)
-        if a2 > best:
-            best, i = a2, j
-    sym = ((m00, 0.5 * (m01 + m10), 0.5 * (m02 + m20)),
-           (0.5 * (m01 + m10), m11, 0.5 * (m12 + m21)),
-           (0.5 * (m02 + m20), 0.5 * (m12 + m21), m22))
-    ai = math.sqrt(best)
-    a = [0.0, 0.0, 0.0]
-    a[i] = ai
-    for j in range(3):
-        if j != i:
-            a[j] = sym[i][j] / (one_c * ai)
-    n = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    sign = 1.0 if a[0] * vx + a[1] * vy + a[2] * vz >= 0.0 else -1.0
+    # (scalars and branches only: a tuple indexed by a variable or a list costs seconds of first compile)
+    a0 = max((m00 - c) / one_c, 0.0)
+    a1 = max((m11 - c) / one_c, 0.0)
+    a2 = max((m22 - c) / one_c, 0.0)
+    s01 = 0.5 * (m01 + m10)
+    s02 = 0.5 * (m02 + m20)
+    s12 = 0.5 * (m12 + m21)
+    if a0 >= a1 and a0 >= a2:                      # the largest diagonal entry (the first on ties)
+        ai = math.sqrt(a0)
+        a0, a1, a2 = ai, s01 / (one_c * ai), s02 / (one_c * ai)
+    elif a1 >= a2:
+        ai = math.sqrt(a1)
+        a0, a1, a2 = s01 / (one_c * ai), ai, s12 / (one_c * ai)
+    else:
+        ai = math.sqrt(a2)
+        a0, a1, a2 = s02 / (one_c * ai), s12 / (one_c * ai), ai
+    n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    sign = 1.0 if a0 * vx + a1 * vy + a2 * vz >= 0.0 else -1.0
     f = sign * theta / n
-    return a[0] * f, a[1] * f, a[2] * f
+    return a0 * f, a1 * f, a2 * f
 
 
 @njit(cache=True)
@@ -293,6 +293,13 @@ def _ratio(perr, oerr, ptol, otol):  # pragma: no cover - compiled
     for i in range(oerr.shape[0]):
         r = max(r, oerr[i] / otol)
     return r
+
+
+@njit(cache=True)
+def _copy1(src, dst):  # pragma: no cover - compiled
+    """dst[:] = src for 1-D arrays of equal length."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
 
 
 @njit(cache=True)
@@ -514,10 +521,13 @@ def attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, dl,
                 break
         if failed or stall >= _STALL_STEPS:
             break
-    q_out[:] = q
-    W_out[:, :, :] = W
-    perr_out[:] = perr
-    oerr_out[:] = oerr
+    _copy1(q, q_out)          # (explicit loops: a slice assignment compiles numba's shape-mismatch message,
+    _copy1(perr, perr_out)    # about 6 s of the first compile)
+    _copy1(oerr, oerr_out)
+    for i in range(L):
+        for r in range(4):
+            for c in range(4):
+                W_out[i, r, c] = W[i, r, c]
     return cost, it, converged
 
 
@@ -555,7 +565,7 @@ def frames(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, dl, 
     for n in range(order.shape[0]):
         i = order[n]
         if n > 0 and not chained:
-            q[:] = seeds[n]
+            _copy1(seeds[n], q)
         _, it, ok = attempt(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, dl, dl_col, dl_mult,
                             dl_rot, lmask, cols, lo, hi, wrap, pinned, rest, GP[i], GR[i], wp, wo, full, q, budget,
                             ptol, otol, gain, null_far, max_step, damping, Q[i], W, perr[i], oerr[i])
@@ -563,5 +573,5 @@ def frames(parent, P, lkind, lk, lmult, loff, fidx, pslot, pfi, akind, aax, dl, 
         conv[i] = ok
         if stop and not ok:
             return n + 1
-        q[:] = Q[i]
+        _copy1(Q[i], q)
     return order.shape[0]

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -41,6 +41,8 @@ from puppet.kinematics.skeleton import Skeleton
 from puppet.kinematics.transforms import _log3, rotation_log_batch
 
 __all__ = ["solve_ik", "IKResult", "IKOptions", "TargetResidual", "Aim"]
+
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -169,15 +171,18 @@ class _Problem:
 
 def _is_rigid(a: np.ndarray, tol: float = 1e-5) -> bool:
     """A 4x4 with an orthonormal, right-handed rotation block and last row 0 0 0 1 (plain floats: fast)."""
-    m = a.tolist()
-    if abs(m[3][0]) > tol or abs(m[3][1]) > tol or abs(m[3][2]) > tol or abs(m[3][3] - 1.0) > tol:
+    return _is_rigid_rows(a.tolist(), tol)
+
+
+def _is_rigid_rows(m: list[list[float]], tol: float = 1e-5) -> bool:
+    """``_is_rigid`` of a 4x4 given as nested lists (``ndarray.tolist()``)."""
+    (a0, a1, a2, _), (b0, b1, b2, _), (c0, c1, c2, _), (d0, d1, d2, d3) = m
+    if abs(d0) > tol or abs(d1) > tol or abs(d2) > tol or abs(d3 - 1.0) > tol:
         return False
-    (a0, a1, a2, _), (b0, b1, b2, _), (c0, c1, c2, _) = m[0], m[1], m[2]
-    for u, v, want in (((a0, a1, a2), (a0, a1, a2), 1.0), ((b0, b1, b2), (b0, b1, b2), 1.0),
-                       ((c0, c1, c2), (c0, c1, c2), 1.0), ((a0, a1, a2), (b0, b1, b2), 0.0),
-                       ((a0, a1, a2), (c0, c1, c2), 0.0), ((b0, b1, b2), (c0, c1, c2), 0.0)):
-        if abs(u[0] * v[0] + u[1] * v[1] + u[2] * v[2] - want) > tol:
-            return False
+    if (abs(a0 * a0 + a1 * a1 + a2 * a2 - 1.0) > tol or abs(b0 * b0 + b1 * b1 + b2 * b2 - 1.0) > tol
+            or abs(c0 * c0 + c1 * c1 + c2 * c2 - 1.0) > tol or abs(a0 * b0 + a1 * b1 + a2 * b2) > tol
+            or abs(a0 * c0 + a1 * c1 + a2 * c2) > tol or abs(b0 * c0 + b1 * c1 + b2 * c2) > tol):
+        return False
     det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
     return det > 0.0
 
@@ -190,7 +195,7 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim
         kinds: list[tuple] = []
         for name, a in targets.items():
             ta = type(a)
-            if ta is np.ndarray and a.dtype == np.float64:
+            if ta is np.ndarray and a.dtype is _F64:        # (identity: dtype == float64 costs a conversion)
                 kinds.append((name, a.shape))
             elif ta is Aim:
                 kinds.append((name, a.kind, a.axis))
@@ -201,25 +206,28 @@ def _parse_targets(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim
             hit = cache.get(key)
             if hit is not None:
                 chain, pose, wp, wo, pkey, aimk, axes = hit
-                arrays = list(targets.values())
-                poss, rots = [], []
-                for kind, a in zip(kinds, arrays):
-                    name = kind[0]
+                poss: list = []
+                rots: list = []
+                for kind, a in zip(kinds, targets.values()):
                     if len(kind) == 3:                  # an Aim (validated when it was made)
                         poss.append(a.goal)
                         continue
-                    if not math.isfinite(float(a.sum())):
-                        raise KinematicsError(f"target {name!r}: contains NaN or inf")
-                    if a.shape == (4, 4):
-                        if not _is_rigid(a):
-                            raise KinematicsError(f"target {name!r}: a 4x4 target must be a rigid transform "
+                    m = a.tolist()                      # (one conversion; the checks run on plain floats)
+                    if len(m) == 4:
+                        r0, r1, r2, r3 = m
+                        if not math.isfinite(sum(r0) + sum(r1) + sum(r2) + sum(r3)):   # (NaN/inf propagate)
+                            raise KinematicsError(f"target {kind[0]!r}: contains NaN or inf")
+                        if not _is_rigid_rows(m):
+                            raise KinematicsError(f"target {kind[0]!r}: a 4x4 target must be a rigid transform "
                                                   "(rotation block orthonormal with det +1, last row 0 0 0 1)")
-                        rots.append(a[:3, :3])
-                        poss.append(a[:3, 3])
+                        rots.append((r0[:3], r1[:3], r2[:3]))
+                        poss.append((r0[3], r1[3], r2[3]))
                     else:
-                        poss.append(a)
-                return _Problem(chain, pose, np.array(poss, dtype=float), np.array(rots).reshape(len(rots), 3, 3),
-                                wp, wo, pkey, aimk, axes)
+                        if not math.isfinite(sum(m)):
+                            raise KinematicsError(f"target {kind[0]!r}: contains NaN or inf")
+                        poss.append(m)
+                return _Problem(chain, pose, np.array(poss, dtype=float),
+                                np.array(rots, dtype=float) if rots else np.empty((0, 3, 3)), wp, wo, pkey, aimk, axes)
             pb = _parse_targets_full(skeleton, targets, opts)
             if len(cache) > 256:
                 cache.clear()
@@ -373,6 +381,14 @@ class _Static:
         self.g_pos = fi[:, None] * 16 + np.arange(3)[None, :] * 4 + 3        # (t, 3)
         self.wp_arr, self.wo_arr = wp.astype(float), wo.astype(float).reshape(-1)
         self.kdata = _kernel_arrays(ch, pose, cols, self)
+        self.kargs = self.kdata[0] + self.kdata[1] + self.kdata[2]   # (the kernel's leading arguments)
+        self.rest_src, self.rest_of_src = sk.rest, sk.rest[dofs]   # the default rest's solved entries
+        # per target (name, kind, index into oerr or -1), for the result
+        oslot = [-1] * self.t
+        for i, j in enumerate(np.flatnonzero(pose).tolist() + self.aim_idx.tolist()):
+            oslot[j] = i
+        self.res_spec = tuple((name, "pose" if pose[i] else "aim" if aim[i] else "position", oslot[i])
+                              for i, name in enumerate(ch.frames))
 
 
 def _kernel_arrays(ch: Chain, pose: np.ndarray, cols: np.ndarray | None, st: _Static) -> tuple[tuple, tuple, tuple]:
@@ -437,7 +453,7 @@ class _Solver(_Static):
             st = cache[key] = _Static(sk, pb, cols)
         self.__dict__.update(st.__dict__)
         self.pb, self.opts, self.chain = pb, opts, ch
-        self.rest = rest[self.dofs]
+        self.rest = self.rest_of_src if rest is self.rest_src else rest[self.dofs]
         self.cols, self.q_chain = cols, q_start[ch.dofs]
         if cols is None:
             self.forward = ch.forward
@@ -460,13 +476,12 @@ class _Solver(_Static):
 
     def _attempt_compiled(self, qk: np.ndarray, budget: int) -> _Attempt:
         """``attempt`` in the compiled kernel."""
-        kch, kst, ksv = self.kdata
         pb, opts = self.pb, self.opts
         q = np.empty(len(qk))
         W = np.empty((self.chain.n_links, 4, 4))
         perr, oerr = np.empty(self.t), np.empty(self.n_orient)
         assert self.kernel is not None
-        cost, it, ok = self.kernel.attempt(*kch, *kst, *ksv, self.rest, pb.positions, pb.rotations, self.wp_arr,
+        cost, it, ok = self.kernel.attempt(*self.kargs, self.rest, pb.positions, pb.rotations, self.wp_arr,
                                            self.wo_arr, self.q_chain, qk, budget, self.ptol, self.otol,
                                            float(opts.null_space_gain), _NULL_FAR, float(opts.max_step),
                                            float(opts.damping), q, W, perr, oerr)
@@ -845,6 +860,8 @@ _LAMBDA_DOWN, _LAMBDA_UP, _LAMBDA_MIN, _LAMBDA_MAX = 0.5, 4.0, 1e-4, 10.0   # Le
 #: stuck: this many accepted steps in a row each keep more than this share of the worst relative error
 _STALL_STEPS, _STALL_RATIO = 4, 0.9
 _DEFAULT_OPTIONS = IKOptions()
+_sum = np.add.reduce      # (ndarray.sum without its Python wrapper)
+_F64 = np.dtype(np.float64)
 _NO_LOCKED: frozenset[int] = frozenset()
 _RESTART_DRAWS = 8     # random draws per restart (the lowest-error one is the start)
 
@@ -912,11 +929,10 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], q0:
         q_start = skeleton.rest.copy()
     else:
         q_start = np.asarray(q0, dtype=float) if isinstance(q0, np.ndarray) else skeleton.check_q(q0, "q0")
-        if q_start.shape != (skeleton.n,) or not math.isfinite(float(q_start.sum())):   # (NaN/inf propagate)
+        if q_start.shape != (skeleton.n,) or not math.isfinite(_sum(q_start)):   # (NaN/inf propagate)
             skeleton.check_q(q0, "q0")            # raises with the full message
         q_start = np.minimum(np.maximum(q_start, skeleton.lower), skeleton.upper)
     solver = _Solver(skeleton, pb, opts, rest, q_start, locked)
-    ch = pb.chain
     qk = q_start[solver.dofs]
     best = solver.attempt(qk, opts.max_iterations)
     if not best.converged and solver.any_aim_point:   # (checked only then: a compiled FK call costs ~30 us)
@@ -947,19 +963,20 @@ def solve_ik(skeleton: Skeleton, targets: Mapping[str, npt.ArrayLike | Aim], q0:
                 break
     q = q_start.copy()
     q[solver.dofs] = best.q
-    W, perr, oerr = best.W, best.perr, best.oerr
+    perr_l, oerr_l = best.perr.tolist(), best.oerr.tolist()
+    reached = best.W.reshape(-1)[solver.g_pos]                 # (t, 3) the frames' world positions
     residuals: dict[str, TargetResidual] = {}
-    j, a = 0, solver.n_pose
-    for t, name in enumerate(ch.frames):
-        o, kind = 0.0, "position"
-        if pb.pose[t]:
-            o, kind = float(oerr[j]), "pose"
-            j += 1
-        elif solver.aimk[t]:
-            o, kind = float(oerr[a]), "aim"
-            a += 1
-        residuals[name] = TargetResidual(kind, float(perr[t]), o, W[ch.frame_index[t], :3, 3].copy())
-    return IKResult(q=q, converged=best.converged, position_error=max(perr.tolist()),
-                    orientation_error=max(oerr.tolist()) if solver.n_orient else 0.0,
-                    iterations=int(iterations), restarts=int(used), residuals=residuals,
-                    dof_names=skeleton.dof_tuple)
+    for t, (name, kind, o) in enumerate(solver.res_spec):
+        residuals[name] = _new(TargetResidual, kind=kind, position_error=perr_l[t],
+                               orientation_error=oerr_l[o] if o >= 0 else 0.0, position=reached[t])
+    return _new(IKResult, q=q, converged=best.converged, position_error=max(perr_l),
+                orientation_error=max(oerr_l) if solver.n_orient else 0.0, iterations=int(iterations),
+                restarts=int(used), residuals=residuals, dof_names=skeleton.dof_tuple)
+
+
+def _new(cls: type[_T], **values: object) -> _T:
+    """A frozen dataclass instance from all its field values, without the per-field ``object.__setattr__``
+    of the generated ``__init__`` (a few microseconds per call; same object, no ``__post_init__``)."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(values)
+    return obj
