@@ -857,7 +857,8 @@ def run_overhead(n: int, seed: int, repeats: int) -> None:
         return
     opts = ik_module._DEFAULT_OPTIONS
     parts: dict[str, list[float]] = {"target parsing": [], "solver set-up": [], "attempt (kernel call + "
-                                     "its arrays)": [], "result building (the rest)": []}
+                                     "its arrays)": [], "the rest (q0 checks, result building, and what the parts "
+                                     "cost more inside a whole call)": []}
     for T, q, _ in work:
         targets = {tip: T}
         pb = ik_module._parse_targets(sk, targets, opts)
