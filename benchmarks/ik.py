@@ -7,6 +7,7 @@ Run from the repository root (``pip install -e '.[bench]'`` for the baselines an
     python benchmarks/ik.py --suite classic          # the built-in arms and the marionette vs ikpy/pinocchio
     python benchmarks/ik.py --suite aim --n 300      # aim targets (Aim) against full poses, same q, same run
     python benchmarks/ik.py --suite overhead --n 100 # per-call cost of solve_ik: exact seed, one iteration
+    python benchmarks/ik.py --suite compile          # the kernel's first compile from an empty numba cache
     python benchmarks/ik.py --n 50                   # everything, quicker
 
 Cases: a Panda-like 7-DoF arm (position and pose targets), a UR5-like 6-DoF arm (pose targets), the
@@ -875,6 +876,34 @@ def run_overhead(n: int, seed: int, repeats: int) -> None:
 
 
 
+def run_compile() -> None:
+    """The kernel's first compile, as on a machine's first run: a fresh process with an empty numba cache
+    (``NUMBA_CACHE_DIR`` a new temporary directory) times importing numba, ``warm_up()`` (solve_ik's
+    attempt and the restart cost function) and a first ``solve_ik_batch`` (its clip loop)."""
+    import subprocess
+    code = (
+        "import os, time, sys\n"
+        f"sys.path.insert(0, {str(ROOT)!r})\n"
+        "t0 = time.perf_counter()\n"
+        "import numba\n"
+        "t1 = time.perf_counter()\n"
+        "from puppet.kinematics import solve_ik_batch\n"
+        "from puppet.kinematics.backend import warm_up\n"
+        "from puppet.kinematics.examples import panda_arm\n"
+        "w = warm_up()\n"
+        "sk = panda_arm()\n"
+        "qs = [sk.rest + 0.01 * i for i in range(5)]\n"
+        "t2 = time.perf_counter()\n"
+        "solve_ik_batch(sk, [{'hand': sk.frame(q, 'hand')} for q in qs], qs[0])\n"
+        "print(f'{t1 - t0:.1f} {w:.1f} {time.perf_counter() - t2:.1f}')\n")
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PUPPET_IK_BACKEND": "numba"}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    numba_s, warm_s, batch_s = out.stdout.split()
+    print(f"\nFirst compile (empty numba cache): importing numba {numba_s} s, warm_up() (solve_ik) {warm_s} s, "
+          f"first solve_ik_batch {batch_s} s more")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200, help="targets per case (default 200)")
@@ -882,10 +911,11 @@ def main() -> int:
     ap.add_argument("--no-ikpy", action="store_true", help="skip ikpy")
     ap.add_argument("--no-pinocchio", action="store_true", help="skip pinocchio")
     ap.add_argument("--case", help="only the cases whose name contains this text (e.g. '7-DoF arm, position')")
-    ap.add_argument("--suite", choices=["real", "clip", "classic", "aim", "overhead", "all"], default="all",
+    ap.add_argument("--suite", choices=["real", "clip", "classic", "aim", "overhead", "compile", "all"], default="all",
                     help="real: example-robot-data URDFs vs TRAC-IK/placo/ikpy (issue 13); clip: marionette clip, "
                     "solve_ik vs solve_ik_batch; classic: the built-in arms and the marionette vs ikpy/pinocchio; "
-                    "overhead: the per-call cost of solve_ik (exact seed, one iteration)")
+                    "overhead: the per-call cost of solve_ik (exact seed, one iteration); compile: the kernel's "
+                    "first compile from an empty cache (not part of all)")
     ap.add_argument("--skip", default="", help="comma-separated baselines to leave out of the real suite "
                     "(trac-ik, placo, ikpy)")
     ap.add_argument("--frames", type=int, default=1000, help="clip length (default 1000)")
@@ -940,6 +970,8 @@ def main() -> int:
         run_aim(args.n, args.seed)
     if args.suite in ("overhead", "all"):
         run_overhead(args.n, args.seed, args.calls)
+    if args.suite == "compile":
+        run_compile()
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} (1/5/15 min)")
     return 0
 
