@@ -16,6 +16,7 @@ extrapolated). Quick queries (status, read, command, ...) run between two frames
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import queue
@@ -87,6 +88,7 @@ class Run:
     first_frame_wall: float | None = None
     result: dict[str, Any] = field(default_factory=dict)
     player: Any = None
+    plan: Any = None                   # the frames planned ahead (``FramePlan``) of a script with IK targets
 
 
 class RigDaemon:
@@ -618,6 +620,7 @@ class RigDaemon:
     def _prepare(self, a: Mapping[str, Any]) -> Any:
         """Compile the script and ramp to its first frame, then hold until ``start`` (its instant) or ``stop``;
         the reply goes back once the rig holds at the first frame, the run itself goes on in the worker."""
+        from puppet.motion.ahead import run_times
         from puppet.motion.player import Player
         from puppet.motion.runner import start_q
 
@@ -626,9 +629,16 @@ class RigDaemon:
         run = Run(rid, timeline)
         self._runs[rid] = run
         live, rig = self.live, self.live.rig
-        dofs = [d for d in rig.skeleton.dof_names if d in rig.servos]
+        # what `puppet run` streams (runner.run_timeline): the driven DoFs (a leader without a servo too; the
+        # runtime derives its followers' goals), from a player started at the present positions
+        dofs = rig.driven_dofs()
         player = Player(timeline, rig.skeleton, start_q(rig, live.read_positions()), None)
-        first = player.frame(0.0)
+        plan = None
+        if timeline.effectors:            # IK ahead, as `puppet run`: no IK runs inside a live frame
+            rate = min(float(timeline.rate), float(live.rate_limit(bool(a.get("read_back", True)))))
+            plan = self._plan_holding(player, run_times(timeline.duration, rate), rate)
+            run.plan = plan
+        first = plan.frames[0] if plan is not None else player.frame(0.0)
         cols = [rig.skeleton.index(d) for d in dofs]
         run.player = (player, dofs, cols, timeline.duration)
         self._mode = "prepare"
@@ -642,6 +652,30 @@ class RigDaemon:
         with self._jobs.mutex:                     # the worker plays it next, before any other motion
             self._jobs.queue.appendleft(play)
         return {"run": rid, "duration": timeline.duration, "rate": timeline.rate, "wall": time.time()}
+
+    def _plan_holding(self, player: Any, times: np.ndarray, rate: float) -> Any:
+        """``plan_frames(player, times, rate)`` (``puppet.motion.ahead``) in a helper thread while the worker
+        holds the rig (frames still going: the state is published, quick queries are answered, the safety
+        layer brakes a DoF still moving). Raises what planning raised, or ``RemoteError`` when the daemon
+        stops or the caller halts the run meanwhile."""
+        from puppet.motion.ahead import plan_frames
+        out: dict[str, Any] = {}
+
+        def plan() -> None:
+            try:
+                out["plan"] = plan_frames(player, times, rate)
+            except BaseException as exc:  # noqa: BLE001 - handed back to the worker
+                out["error"] = exc
+        helper = threading.Thread(target=plan, name=f"puppet-plan-{self.name}", daemon=True)
+        helper.start()
+        while helper.is_alive() and not (self._stopping.is_set() or self._halting()):
+            self.live.stream(lambda _t: None if not helper.is_alive() else {}, self.rate)
+        helper.join()
+        if "error" in out:
+            raise out["error"]
+        if "plan" not in out or self._stopping.is_set() or self._halting():
+            raise RemoteError(f"daemon {self.name!r}: the run was stopped while its frames were planned")
+        return out["plan"]
 
     def _play_now(self, run: Run, read_back: bool, arm_timeout: float) -> None:
         """Hold at the first frame until the run's start instant (busy-waiting its last 2 ms on the wall
@@ -673,12 +707,14 @@ class RigDaemon:
             player, dofs, cols, duration = run.player
             done = [False]
 
+            plan = run.plan
+
             def source(t: float) -> Mapping[str, float] | None:
                 if done[0] or run.stop.is_set():
                     return None
                 if t >= duration - 1e-9:
                     t, done[0] = duration, True
-                q = player.frame(t).q
+                q = (plan.at(t) if plan is not None else player.frame(t)).q   # planned: the frame of t's slot
                 return {d: float(q[c]) for d, c in zip(dofs, cols)}
 
             def first(report: CommandReport, positions: dict[str, float]) -> None:
@@ -690,6 +726,7 @@ class RigDaemon:
                 "skew": None if run.first_frame_wall is None else run.first_frame_wall - run.at,
                 "frames": st.frames, "duration": duration, "deadline_misses": st.deadline_misses, "rate": st.rate,
                 "clamped": st.clamped, "slew_limited": st.slew_limited, "problems": live.problems(),
+                "plan": None if plan is None else dataclasses.asdict(plan.stats),
             }
         except BaseException as exc:  # noqa: BLE001 - the show client gets the failure
             run.result = {"played": False, "error": wire.error_to_wire(exc), "problems": live.problems()}
