@@ -69,3 +69,44 @@ def test_a_served_ik_script_streams_the_frames_a_local_run_plans(fs, served, mon
     sim = daemon.live.simulator["main"]
     check_invariants([(r["t"], int(s), v) for r in sim.log_records if r.get("register") == "goal_position"
                       and r.get("values") for s, v in r["values"].items()], rig)
+
+
+def test_the_daemon_keeps_its_frames_going_while_it_plans(fs, served, monkeypatch):
+    """Planning runs beside the worker: the rig holds with frames still going (Bus Watchdog fed, state
+    published) however long it takes; a plan that fails is the run's error, and nothing of it is played."""
+    import time
+
+    from puppet.errors import SafetyError
+    from puppet.motion import ahead
+    from puppet.remote.client import Remote
+    tl, rig = load_timeline(SCRIPT)
+    daemon, ep = served(rig)
+    sim = daemon.live.simulator["main"]
+    plan_frames = ahead.plan_frames
+    window = {}
+
+    def slow(*a, **k):                         # a long plan: 0.6 s
+        window["start"] = time.monotonic()
+        time.sleep(0.6)
+        out = plan_frames(*a, **k)
+        window["end"] = time.monotonic()
+        return out
+    monkeypatch.setattr(ahead, "plan_frames", slow)
+    with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live:
+        remote = Remote(live.session, daemon.name)
+        mark = len(sim.log_records)
+        remote.ask("run", timeout=60, script=SCRIPT.read_text(), file=str(SCRIPT), run="sq")
+        seen = live.published(max_age=0.2)
+        assert seen is not None                # state kept coming while it planned
+        assert remote.ask("result", timeout=60, run="sq", wait=50)["played"]
+
+        def broken(*a, **k):
+            raise SafetyError("planning failed here")
+        monkeypatch.setattr(ahead, "plan_frames", broken)
+        with pytest.raises(SafetyError, match="planning failed here"):
+            remote.ask("run", timeout=60, script=SCRIPT.read_text(), file=str(SCRIPT), run="bad")
+        assert live.published(max_age=0.5).mode == "idle"
+    assert window["end"] - window["start"] >= 0.6
+    times = [r["t"] for r in sim.log_records[mark:] if r.get("register") == "goal_position"]
+    assert len(times) > 100
+    assert max(b - a for a, b in zip(times, times[1:])) < 0.1     # no gap in the goals, planning or not
