@@ -634,6 +634,7 @@ class RigDaemon:
         dofs = rig.driven_dofs()
         player = Player(timeline, rig.skeleton, start_q(rig, live.read_positions()), None)
         plan = None
+        self._mode = "prepare"
         if timeline.effectors:            # IK ahead, as `puppet run`: no IK runs inside a live frame
             rate = min(float(timeline.rate), float(live.rate_limit(bool(a.get("read_back", True)))))
             plan = self._plan_holding(player, run_times(timeline.duration, rate), rate)
@@ -641,7 +642,6 @@ class RigDaemon:
         first = plan.frames[0] if plan is not None else player.frame(0.0)
         cols = [rig.skeleton.index(d) for d in dofs]
         run.player = (player, dofs, cols, timeline.duration)
-        self._mode = "prepare"
         live.move_to({d: float(first.q[c]) for d, c in zip(dofs, cols)}, 0.0)
         if a.get("at") is not None or a.get("start_now"):
             run.at = float(a["at"]) if a.get("at") is not None else time.time()
