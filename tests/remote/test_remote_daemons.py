@@ -214,7 +214,8 @@ def test_a_network_cut_mid_stream_trips_the_deadman_and_the_rig_holds(fs, served
 
 def test_the_deadman_ramps_to_the_configured_safe_pose_never_extrapolating(fs, served, tmp_path):
     p = tmp_path / "arm3.yaml"
-    p.write_text(ARM3.read_text() + "network: {timeout_ms: 100, on_timeout: rest}\n")
+    p.write_text(ARM3.read_text() + "network: {timeout_ms: 300, on_timeout: rest}\n")
+    # (300 ms: the test publishes every 20 ms; a loaded machine once left a 100 ms gap, an early trip)
     rig = puppet.load_rig(p)
     daemon, ep = served(rig)
     sim = daemon.live.simulator["main"]
