@@ -254,10 +254,15 @@ def parse_onebyte(buf: bytearray, pos: int, max_id: int = 0xFD) -> tuple[int, in
 class Wire:
     """Raw I/O on an open pyserial port (``ser``): writes and reads with one system call each where the port
     has a file descriptor (device paths, ptys), through pyserial's ``read``/``write`` otherwise (``sim://``,
-    ``socket://``). Received bytes wait in ``buf`` from ``pos`` on."""
+    ``socket://``). Received bytes wait in ``buf`` from ``pos`` on.
+
+    ``synchronous``: the port hands written bytes to the bus inside ``write`` (the in-process simulator,
+    ``sim://``): when ``send`` returns, the bus has taken and acted on them. On every other port ``send``
+    returns once the bytes are queued (kernel buffer, socket) and they reach the servos afterwards."""
 
     def __init__(self, ser: Any) -> None:
         self.ser = ser
+        self.synchronous = str(getattr(ser, "port", "") or "").startswith("sim://")
         fd = getattr(ser, "fd", None)
         self.fd: int | None = fd if isinstance(fd, int) and type(ser).__module__.startswith("serial.serialposix") \
             else None

@@ -103,7 +103,22 @@ class SdkBus(Bus):
         """Within the block, a Sync Write on the frame path is held and leaves in one write together with
         the next instruction (the frame's Sync Read): one system call and one wake-up of the other end
         instead of two. Whatever is still held leaves when the block ends, and before any other transaction.
-        ``on_sent()`` is called right after the write that carried the held packets returned."""
+        ``on_sent()`` is called right after the write that carried the held packets returned.
+
+        On a port that delivers synchronously (``Wire.synchronous``: the in-process simulator, whose ``write``
+        returns only after the bus has taken and executed the bytes) the held packets leave in a write of
+        their own just before the next instruction, so ``on_sent()`` comes once the bus has the goals, not
+        after it has also answered the read (in-process there is no system call or wake-up to save).
+
+        Why that stamp is a safe bound for the send-time slew cap (``SafetyLayer.sent``): the cap lets frame
+        k step ``max_velocity * (t_k - s)``, ``t_k`` its time (taken before its goals exist, so they arrive at
+        ``a_k >= t_k``) and ``s`` this callback's time for frame k-1. The bus takes frame k-1's goals inside
+        the write, so their arrival ``a`` is before the write returns: ``s >= a``, and
+        ``t_k - s <= a_k - a`` — no step exceeds ``max_velocity`` times the time between the two frames'
+        arrivals, however long the write is held up (pre-empted) before or after the bus took the bytes.
+        With simulated wire time both arrivals lag their writes by the same packet time, which cancels. On
+        every other port the bytes reach the servos after ``write`` returns and ``s`` stays the return of
+        the one write that carries goals and read together."""
         with self.lock:
             if not self.frame_wire or self._holding:
                 yield
@@ -149,15 +164,25 @@ class SdkBus(Bus):
         """Send one instruction on the lean path (the SDK's length check, its error containment)."""
         if len(packet) > self._max_packet:
             self._call.check(what, self._call.codes.tx_error)
-        if self._held:                                   # the held Sync Write leaves with this packet
-            packet, self._held = self._held + packet, b""
-            try:
-                self._call("sync write", self._wire().send, packet)
-            except BusError as exc:     # the goals' write failed: never reported as a read's missing servos
-                raise WriteFailedError(str(exc)) from None
-            self._sent_held()
-            return
+        if self._held:
+            wire = self._wire()
+            if wire.synchronous:                         # in-process: the held goals leave on their own
+                held, self._held = self._held, b""
+                self._send_held(wire, held)
+            else:                                        # the held Sync Write leaves with this packet
+                packet, self._held = self._held + packet, b""
+                self._send_held(wire, packet)
+                return
         self._call(what, self._wire().send, packet)
+
+    def _send_held(self, wire: Wire, packet: bytes) -> None:
+        """One write carrying the held goals (``packet`` may end with the next instruction), then
+        ``on_sent``."""
+        try:
+            self._call("sync write", wire.send, packet)
+        except BusError as exc:         # the goals' write failed: never reported as a read's missing servos
+            raise WriteFailedError(str(exc)) from None
+        self._sent_held()
 
     def _deadline(self, packet_length: int) -> float:
         """When a reply of ``packet_length`` bytes times out (the SDK port's ``setPacketTimeout``, armed now):

@@ -677,8 +677,9 @@ class LiveRig:
         goals = {sid: ticks[dof] for sid, dof in ids.items() if dof not in withheld}
         if not read_back:
             return self._send_goals(name, bus, goals), BusRead()
-        # the goals leave in one write with the position read (``Bus.batched``); ``sent`` is when that write
-        # returned (the slew cap counts from there), not when the goals were handed to the bus
+        # the goals leave in one write with the position read (``Bus.batched``); ``sent`` is when the write
+        # that carried the goals returned (the slew cap counts from there), not when they were handed to the
+        # bus; on the in-process simulator that write carries the goals alone (``SdkBus.batched``)
         stamp: list[float] = []
         with bus.batched(lambda: stamp.append(self.now())):
             sent = self._send_goals(name, bus, goals)
