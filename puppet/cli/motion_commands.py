@@ -222,7 +222,10 @@ def print_summary(stats: Any, rig: Any) -> None:
     print(f"  wall time {s.wall_time_s:.2f} s ({s.realtime_factor:.1f}x real time)"
           + ("  [INTERRUPTED]" if s.interrupted else ""))
     if s.ik_frames:
-        print(f"  IK: {s.ik_frames} frames, {s.ik_failures} failure(s), max error {1000 * s.max_ik_error_m:.2f} mm")
+        aim = (f"; aim ({s.ik_aim_frames} frames): max {math.degrees(s.max_ik_aim_error_rad):.2f} deg"
+               if s.ik_aim_frames else "")
+        print(f"  IK: {s.ik_frames} frames, {s.ik_failures} failure(s), max error {1000 * s.max_ik_error_m:.2f} mm"
+              f"{aim}")
     if s.tracking_error_rad:
         worst = max(s.tracking_error_rad, key=s.tracking_error_rad.get)
         k, u = _deg(rig, worst)

@@ -48,6 +48,8 @@ class RunLog:
         q: whole-body script frames [rad or m] (all skeleton DoFs), for effector paths.
         targets: effector -> list of (frame index, target position [m]) for the frames it had one.
         ik_converged, ik_error: per frame (None / NaN when the frame had no IK).
+        ik_aim_error: per frame, the largest angle [rad] between an aim target's axis and its point or
+            direction (NaN when the frame had no aim target; see ``aim_error``).
         stream: the runtime's ``StreamStats`` of the script; lead_in: that of the lead-in ramp.
         wall_time: wall-clock duration of the script part [s].
         interrupted: Ctrl-C stopped it (``interrupt``: the exception, e.g. a SIGTERM the CLI raised).
@@ -67,6 +69,7 @@ class RunLog:
     targets: dict[str, list[tuple[int, np.ndarray]]] = field(default_factory=dict)
     ik_converged: list[bool | None] = field(default_factory=list)
     ik_error: list[float] = field(default_factory=list)
+    ik_aim_error: list[float] = field(default_factory=list)
     stream: Any = None
     lead_in: Any = None
     wall_time: float = 0.0
@@ -80,6 +83,16 @@ class RunLog:
         """``commanded``, ``goals`` or ``present`` as a (frames, dofs) array."""
         rows = getattr(self, name)
         return np.array(rows, dtype=float).reshape(len(rows), len(self.dofs))
+
+
+def aim_error(fr: Frame) -> float:
+    """The largest aim-target angle error [rad] of frame ``fr``: over its ``"aim"`` residuals; a batched
+    frame has none, and then its IK orientation error, which is the aim targets' own when the frame has no
+    pose target (with one, it bounds theirs from above). NaN when the frame has no aim target."""
+    if fr.ik is None or not any(t.aim is not None for t in fr.targets.values()):
+        return float("nan")
+    aims = [r.orientation_error for r in fr.ik.residuals.values() if r.kind == "aim"]
+    return float(max(aims)) if aims else float(fr.ik.orientation_error)
 
 
 def start_q(rig: Rig, present: Mapping[str, float]) -> np.ndarray:
@@ -174,6 +187,7 @@ def run_timeline(timeline: Timeline, rig: Rig, live: Live, *, read_back: bool = 
                 log.targets.setdefault(name, []).append((len(log.t) - 1, tgt.position.copy()))
             log.ik_converged.append(None if fr.ik is None else bool(fr.ik.converged))
             log.ik_error.append(np.nan if fr.ik is None else float(fr.ik.position_error))
+            log.ik_aim_error.append(aim_error(fr))
             if progress is not None:
                 progress(fr.t, duration)
 

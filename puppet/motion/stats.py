@@ -52,6 +52,8 @@ class RunStats:
     servo_errors: dict[str, int] = field(default_factory=dict)
     alarms: dict[str, str] = field(default_factory=dict)
     torque_lost: dict[str, int] = field(default_factory=dict)
+    ik_aim_frames: int = 0              # frames with an aim target (point_at)
+    max_ik_aim_error_rad: float = 0.0   # their largest aim angle error
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict (inf/NaN become None)."""
@@ -97,6 +99,7 @@ def summarize(log: RunLog, timeline: Timeline, rig: Rig) -> RunStats:
     wanted = _peak_speed(cmd, t)
     ik = [c for c in log.ik_converged if c is not None]
     ik_err = [e for e in log.ik_error if not math.isnan(e)]
+    aim_err = [e for e in log.ik_aim_error if not math.isnan(e)]
     max_speed = {d: rig.servos[d].model.max_speed / abs(rig.servos[d].mapping.ratio)
                  for d in log.dofs}
     clamped: dict[str, int] = {}
@@ -120,6 +123,7 @@ def summarize(log: RunLog, timeline: Timeline, rig: Rig) -> RunStats:
         torque_lost=dict(getattr(stream, "torque_lost", {}) or {}),
         ik_frames=len(ik), ik_failures=sum(1 for c in ik if not c),
         max_ik_error_m=max(ik_err) if ik_err else 0.0,
+        ik_aim_frames=len(aim_err), max_ik_aim_error_rad=max(aim_err) if aim_err else 0.0,
         max_tracking_error_rad=float(track.max()) if len(track) else 0.0,
         max_lag_rad=float(lag.max()) if len(lag) else 0.0,
         tracking_error_rad={d: float(v) for d, v in zip(log.dofs, track)},
