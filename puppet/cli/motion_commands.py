@@ -305,6 +305,21 @@ def _parse_q(rig: Any, items: list[str], q: Any) -> Any:
     return q
 
 
+def render_frames(timeline: Any, rig: Any, q: Any, fps: float) -> list[Any]:
+    """The frames ``puppet render`` draws: ``timeline`` from whole-body ``q`` [rad or m] at ``fps`` [Hz]
+    and at its end. A script with IK targets is evaluated ahead as ``puppet run`` does (``plan_frames``:
+    stretches of absolute targets in ``solve_ik_batch`` calls, the same frames as frame by frame)."""
+    import numpy as np
+
+    from puppet.motion.ahead import plan_frames
+    from puppet.motion.player import Player
+    times = np.append(np.arange(0.0, timeline.duration, 1.0 / fps), timeline.duration)
+    player = Player(timeline, rig.skeleton, q)
+    if timeline.effectors:
+        return plan_frames(player, times, float(fps)).frames
+    return player.frames(times)
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from puppet.cli import plots
     from puppet.rig.loader import load_rig
@@ -325,13 +340,11 @@ def cmd_render(args: argparse.Namespace) -> int:
         print(f"render: {out}")
         return 0
     from puppet.motion import load_timeline
-    from puppet.motion.player import Player
     import numpy as np
     if not args.fps > 0:
         raise ConfigError("--fps", "", "must be > 0")
     timeline, _ = load_timeline(args.script, rig)
-    frames = Player(timeline, rig.skeleton, q).frames(
-        np.append(np.arange(0.0, timeline.duration, 1.0 / args.fps), timeline.duration))
+    frames = render_frames(timeline, rig, q, args.fps)
     if out.suffix.lower() == ".gif":
         bar = _FrameBar(len(frames)) if sys.stderr.isatty() else None
         plots.render_animation(rig, frames, out, fps=args.fps, title=timeline.name,
