@@ -60,7 +60,7 @@ def record_safety(live, sim, work=None):
 
 def sort_trims(live, sim, first, events, offset):
     """(frame, dof, kind, fraction of the frame lost to the stamp) for every slew-limited DoF of every frame
-    (see the module docstring). ``offset``: the simulator's clock minus the runtime's [s]."""
+    (see the module docstring). ``offset``: the traffic log's time minus the runtime's clock [s]."""
     records = list(sim.log_records)
     ids = {d: live.rig.servos[d].id for d in live.limits}
     replay = first[0]
@@ -97,6 +97,23 @@ def sort_trims(live, sim, first, events, offset):
     return out
 
 
+def stamps_in_the_log(sim, events, offset):
+    """Per frame: (logged arrival of its goals, its ``sent`` stamp on the log's clock, logged arrival of the
+    position read that followed them) [s]."""
+    records = list(sim.log_records)
+    out = []
+    for e, nxt in zip(events, events[1:]):
+        if e[0] != "step" or nxt[0] != "sent":
+            continue
+        i = next((j for j in range(e[4], len(records)) if records[j].get("register") == "goal_position"), None)
+        if i is None:
+            continue
+        read = next((r for r in records[i + 1:] if r.get("register") == "present_position"), None)
+        if read is not None:
+            out.append((records[i]["t"], nxt[1] + offset, read["t"]))
+    return out
+
+
 def log_violations(live, sim, since):
     """Goal steps in the traffic log larger than ``max_velocity`` x the logged time between them + 1 tick."""
     bad = []
@@ -129,8 +146,8 @@ def run_wave(live, work=None):
     first, events = record_safety(live, sim, work)
     since = len(sim.log_records)
     log = run_timeline(timeline, rig, live)
-    offset = sim.now() - live.now()
-    return sim, log, sort_trims(live, sim, first, events, offset), since
+    offset = sim.now() - sim._t_start - live.now()      # the log's times count from the bus's start
+    return sim, log, sort_trims(live, sim, first, events, offset), since, stamps_in_the_log(sim, events, offset)
 
 
 def test_wave_in_virtual_time_with_the_simulators_write_costs_is_trimmed_only_at_its_limits():
@@ -143,24 +160,30 @@ def test_wave_in_virtual_time_with_the_simulators_write_costs_is_trimmed_only_at
     with puppet.connect(rig, virtual_time=True) as live:
         clock = live._clock
         writes_take(live.simulator["main"], clock, 0.0007, 0.0012)
-        sim, log, trims, since = run_wave(live, work=lambda: clock.advance_to(clock() + 0.0006))
+        sim, log, trims, since, stamps = run_wave(live, work=lambda: clock.advance_to(clock() + 0.0006))
         assert trims, "the wave's elbow reverses at its acceleration limit: some frames are trimmed"
         assert {kind for _, _, kind, _ in trims} == {"limit"}, [t for t in trims if t[2] != "limit"][:5]
         assert max(f for *_, f in trims) <= 0.0007 / 0.02 + 1e-9     # the stamp lags the goals by their write
         assert not log_violations(live, sim, since)
 
 
-def test_wave_in_real_time_has_no_trim_that_the_stamp_alone_explains():
-    """The quickstart as ``puppet run`` plays it (real time): no trim is explained by the stamp coming late
-    unless the goals' own write was held up (the machine pre-empted it: its stamp is late by more than
-    ``HELD_UP`` of the frame; the cap cannot tell that from a slow port). Every goal in the traffic log moves
-    at most ``max_velocity`` x the logged time since the previous one + 1 tick."""
-    held_up = 0.1                     # 2 ms of a 20 ms frame; the goals' write takes 0.4-0.7 ms unloaded
+def test_wave_in_real_time_stamps_each_frame_between_its_goals_and_its_read():
+    """The quickstart as ``puppet run`` plays it (real time). On the traffic log's clock every frame's stamp
+    comes after its goals arrived (the cap's bound) and before the simulator took the position read (the
+    read's reply is no longer inside the window: on the previous main the stamp came after it, every frame).
+    No trim is explained by the stamp coming late unless the goals' own write was held up (pre-empted: its
+    stamp later than ``held_up`` of the frame after the goals arrived; the cap cannot tell that from a slow
+    port). Every goal in the traffic log moves at most ``max_velocity`` x the logged time since the previous
+    one + 1 tick."""
+    held_up = 0.05                    # 1 ms of a 20 ms frame; the goals' write takes 0.4-0.7 ms unloaded
     rig = puppet.load_rig(Path(__file__).parents[2] / "configs" / "rigs" / "marionette.yaml")
     with puppet.connect(rig) as live:
         t0 = time.monotonic()
-        sim, log, trims, since = run_wave(live)
+        sim, log, trims, since, stamps = run_wave(live)
         assert time.monotonic() - t0 < 60
+        assert len(stamps) >= len(log.t)
+        late = [(a, s, r) for a, s, r in stamps if not a - 2e-6 <= s <= r + 2e-6]    # the log rounds to 1 us
+        assert not late, late[:3]
         stamp = [t for t in trims if t[2] == "stamp" and t[3] <= held_up]
         assert not stamp, stamp[:5]
         assert not log_violations(live, sim, since)
