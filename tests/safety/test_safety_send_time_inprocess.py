@@ -171,21 +171,17 @@ def test_wave_in_real_time_stamps_each_frame_between_its_goals_and_its_read():
     """The quickstart as ``puppet run`` plays it (real time). On the traffic log's clock every frame's stamp
     comes after its goals arrived (the cap's bound) and before the simulator took the position read (the
     read's reply is no longer inside the window: on the previous main the stamp came after it, every frame).
-    No trim is explained by the stamp coming late unless the goals' own write was held up (pre-empted: its
-    stamp later than ``held_up`` of the frame after the goals arrived; the cap cannot tell that from a slow
-    port). Every goal in the traffic log moves at most ``max_velocity`` x the logged time since the previous
-    one + 1 tick."""
-    held_up = 0.05                    # 1 ms of a 20 ms frame; the goals' write takes 0.4-0.7 ms unloaded
+    How many trims a real-time run has follows the machine's load (a write pre-empted after the simulator
+    took the goals still shortens the next window); the virtual-time test above judges them. Every goal in
+    the traffic log moves at most ``max_velocity`` x the logged time since the previous one + 1 tick."""
     rig = puppet.load_rig(Path(__file__).parents[2] / "configs" / "rigs" / "marionette.yaml")
     with puppet.connect(rig) as live:
         t0 = time.monotonic()
-        sim, log, trims, since, stamps = run_wave(live)
+        sim, log, _, since, stamps = run_wave(live)
         assert time.monotonic() - t0 < 60
         assert len(stamps) >= len(log.t)
         late = [(a, s, r) for a, s, r in stamps if not a - 2e-6 <= s <= r + 2e-6]    # the log rounds to 1 us
         assert not late, late[:3]
-        stamp = [t for t in trims if t[2] == "stamp" and t[3] <= held_up]
-        assert not stamp, stamp[:5]
         assert not log_violations(live, sim, since)
 
 
