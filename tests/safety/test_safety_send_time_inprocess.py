@@ -195,3 +195,28 @@ def test_the_in_process_port_is_the_only_one_that_sends_the_goals_on_their_own()
     assert wire_module.Wire(Fake("sim://bus-3")).synchronous
     for port in ("/dev/ttyUSB0", "socket://127.0.0.1:4000", "rfc2217://host:1", None):
         assert not wire_module.Wire(Fake(port)).synchronous
+
+
+def test_on_the_in_process_port_the_goals_leave_alone_and_are_stamped_before_the_read():
+    """``Bus.batched`` on ``sim://``: two writes — the goals exactly, then the read — and ``on_sent`` between
+    them; the simulator logs the goals, then the read (the goals written are the ones already held)."""
+    rig = puppet.load_rig(Path(__file__).parents[2] / "configs" / "rigs" / "seed_planar.yaml")
+    with puppet.connect(rig) as live:
+        name = next(iter(live.buses))
+        bus, sim = live.buses[name], live.simulator[name]
+        ids = [s.id for s in rig.servos.values()]
+        held = {i: bus.read(i, "goal_position") for i in ids}
+        wire = bus._wire()
+        assert wire.synchronous
+        sends, real = [], wire.send
+        wire.send = lambda packet: (sends.append(bytes(packet)), real(packet))[1]
+        stamps: list[int] = []
+        n = len(sim.log_records)
+        with bus.batched(lambda: stamps.append(len(sends))):
+            bus.sync_write("goal_position", held)
+            assert sends == []                                   # held until the read
+            res = bus.sync_read("present_position")
+        assert not res.missing and len(sends) == 2 and stamps == [1]
+        log = [r["instruction"] for r in sim.log_records[n:]]
+        assert log[0] == "sync_write" and log[1] in ("sync_read", "fast_sync_read") and len(log) == 2
+        assert {int(i): v for i, v in sim.log_records[n]["values"].items()} == held
