@@ -113,7 +113,7 @@ class SdkBus(Bus):
         Why that stamp is a safe bound for the send-time slew cap (``SafetyLayer.sent``): the cap lets frame
         k step ``max_velocity * (t_k - s)``, ``t_k`` its time (taken before its goals exist, so they arrive at
         ``a_k >= t_k``) and ``s`` this callback's time for frame k-1. The bus takes frame k-1's goals inside
-        the write, so their arrival ``a`` is before the write returns: ``s >= a``, and
+        the write (on the runtime's own clock), so their arrival ``a`` is before it returns: ``s >= a``, and
         ``t_k - s <= a_k - a`` — no step exceeds ``max_velocity`` times the time between the two frames'
         arrivals, however long the write is held up (pre-empted) before or after the bus took the bytes.
         With simulated wire time both arrivals lag their writes by the same packet time, which cancels. On
