@@ -2,7 +2,10 @@
 from __future__ import annotations
 
 import socket
+import time
 from pathlib import Path
+
+import pytest
 
 from puppet.safety import MAX_STEP, limits_from_rig
 
@@ -100,3 +103,13 @@ def check_braked_log(goals, lim, sid, start_tick=None):
     for t, x in xs[:k]:
         assert abs(rest - x) <= a_ticks / 2 * (t_stop - t + jitter) ** 2 + 1, (t, x, rest, t_stop)
     return abs(rest - (xs[0][1] if start_tick is None else start_tick))
+
+
+def wait_for(cond, what, timeout=30.0, poll=0.02):
+    """Poll ``cond()`` until it is truthy (returned) or ``timeout`` [s] passes (the test fails naming ``what``)."""
+    end = time.monotonic() + timeout
+    while not (value := cond()):
+        if time.monotonic() > end:
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(poll)
+    return value

@@ -8,7 +8,6 @@ import os
 import re
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -18,7 +17,7 @@ from puppet.puppeteering.follow import Follower, demo_path
 from puppet.puppeteering.mapping import FollowLink, FollowMap
 from puppet.safety import limits_from_rig
 
-from remote_helpers import REPO, RIGS, check_invariants, free_port
+from remote_helpers import REPO, RIGS, check_invariants, free_port, wait_for
 
 pytestmark = pytest.mark.timeout(180)
 ARM3 = REPO / "tests" / "bus" / "rigs" / "arm3.yaml"
@@ -28,15 +27,6 @@ PLANAR = RIGS / "seed_planar.yaml"
 CLIENT_BUDGET = 60.0
 #: the IK of a client process: the numpy reference (no kernel compile in a fresh process)
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "PUPPET_IK_BACKEND": "numpy", "OPENBLAS_NUM_THREADS": "1"}
-
-
-def _wait(cond, what, timeout=15.0):
-    end = time.monotonic() + timeout
-    while not (value := cond()):
-        if time.monotonic() > end:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.05)
-    return value
 
 
 def _moves(goals, sid):
@@ -79,7 +69,7 @@ def test_follow_reads_a_served_leader_moved_by_hand_and_drives_a_served_follower
                 s = rig.servos[dof]
                 sims[s.bus].servo(s.id).move_to(s.mapping.to_ticks(v))
         report = Follower(leader, follower, fmap).run(duration=2.5, rate=50, hand=hand)
-        assert _wait(lambda: (s := leader.published()) and s.mode == "limp", "the leader limp")
+        assert wait_for(lambda: (s := leader.published()) and s.mode == "limp", "the leader limp")
         final = path(2.5)
     assert report.leader_misses == 0
     assert report.frames >= 0.4 * 2.5 * 50, report
@@ -111,7 +101,7 @@ def test_osc_live_drives_a_served_rig_within_its_limits(daemon_proc):
         send("127.0.0.1", osc, "/puppet/joint/j1", 200.0)         # beyond the 170 deg limit: clamped
         send("127.0.0.1", osc, "/puppet/joint/nope", 1.0)         # reported and ignored
         hi = limits["j1"].to_ticks(math.radians(170))
-        _wait(lambda: any(s == 1 and v == hi for _, s, v in d.goals()), "j1 at its limit", 20.0)
+        wait_for(lambda: any(s == 1 and v == hi for _, s, v in d.goals()), "j1 at its limit", 20.0)
         seed = rig.pose("seed")
         tip = rig.skeleton.frame(seed, "tip")[:3, 3]
         send("127.0.0.1", osc, "/puppet/effector/tip", *map(float, tip))   # IK on the client
@@ -121,7 +111,7 @@ def test_osc_live_drives_a_served_rig_within_its_limits(daemon_proc):
                 for dof, v in watch.read_positions().items():
                     q[rig.skeleton.index(dof)] = v
                 return float(np.linalg.norm(rig.skeleton.frame(q, "tip")[:3, 3] - tip))
-            _wait(lambda: tip_error() < 0.02, "the effector target reached", 20.0)
+            wait_for(lambda: tip_error() < 0.02, "the effector target reached", 20.0)
         send("127.0.0.1", osc, "/puppet/quit")
         out, err = proc.communicate(timeout=60)
     finally:

@@ -19,21 +19,13 @@ import pytest
 import puppet
 from puppet.safety import limits_from_rig
 
-from remote_helpers import REPO, RIGS, check_braked, check_braked_log, check_invariants, free_port, held_in_last
+from remote_helpers import (REPO, RIGS, check_braked, check_braked_log, check_invariants, free_port, held_in_last,
+                            wait_for)
 
 pytestmark = pytest.mark.timeout(180)
 ARM3 = REPO / "tests" / "bus" / "rigs" / "arm3.yaml"
 PLANAR = RIGS / "seed_planar.yaml"
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "OPENBLAS_NUM_THREADS": "1"}
-
-
-def _wait(cond, what, timeout=20.0):
-    end = time.monotonic() + timeout
-    while not (value := cond()):
-        if time.monotonic() > end:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.02)
-    return value
 
 
 def _spy(daemon, monkeypatch, dof):
@@ -69,7 +61,7 @@ def test_a_streaming_client_stopped_by_a_signal_leaves_the_rig_holding_where_it_
     try:
         assert "listening for OSC" in proc.stdout.readline()
         send("127.0.0.1", osc, "/puppet/joint/j1", 150.0)         # 1.7 s at the rig's 90 deg/s
-        _wait(lambda: any(s == 1 and abs(v - start) > 100 for _, s, v in d.goals()), "j1 on its way")
+        wait_for(lambda: any(s == 1 and abs(v - start) > 100 for _, s, v in d.goals()), "j1 on its way")
         before = d.records()
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)

@@ -16,19 +16,10 @@ from puppet.remote.state import PublishedState
 from puppet.rig.loader import load_rig
 from puppet.studio.control import ControlLoop
 
-from remote_helpers import REPO, free_port
+from remote_helpers import REPO, free_port, wait_for
 
 pytestmark = pytest.mark.timeout(120)
 ARM3 = REPO / "tests" / "bus" / "rigs" / "arm3.yaml"
-
-
-def _wait(cond, what, timeout=10.0):
-    end = time.monotonic() + timeout
-    while not (value := cond()):
-        if time.monotonic() > end:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.02)
-    return value
 
 
 def _count_queries(live):
@@ -57,12 +48,12 @@ def test_published_state_is_unknown_until_it_arrives_then_stale_after_max_age():
         session.put(key, wire.encode({"seq": 7, "mode": "idle", "estop": True, "torque": True, "ramping": False,
                                       "alarms": {"elbow": "overheating"}, "positions": {"elbow": 0.5},
                                       "report": None, "status": {"elbow": {"temperature": 80, "torque": True}}}))
-        st = _wait(feed.latest, "the state message", 2.0)
+        st = wait_for(feed.latest, "the state message", 2.0)
         assert (st.seq, st.engaged, st.ramping, st.alarms, st.positions) == (7, True, False, {"elbow": "overheating"},
                                                                             {"elbow": 0.5})
         assert st.status["elbow"]["torque"] is True and st.goals is None
         session.put(key, wire.encode({"seq": 8, "estop": False, "positions": {}}))   # an older daemon's fields
-        st = _wait(lambda: (s := feed.latest()) is not None and s.seq == 8 and s, "the second message", 2.0)
+        st = wait_for(lambda: (s := feed.latest()) is not None and s.seq == 8 and s, "the second message", 2.0)
         assert st.ramping is None and st.alarms is None           # not published: unknown, not "no alarm"
         time.sleep(0.3)
         assert feed.latest() is None                              # stale: unknown, not the last value
@@ -77,22 +68,23 @@ def test_the_published_state_shows_estop_torque_and_alarms_of_the_daemon(fs, ser
     daemon, ep = served(rig)
     with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live, \
             puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as other:
-        st = _wait(lambda: (s := live.published()) and s.status and s, "a state with status", 5.0)
+        st = wait_for(lambda: (s := live.published()) and s.status and s, "a state with status", 5.0)
         assert not st.engaged and st.torque and st.alarms == {}
         assert {d: v["torque"] for d, v in st.status.items()} == {d: True for d in rig.servos}
         other.estop()                                             # another client latches the e-stop
-        assert _wait(lambda: (s := live.published()) and s.engaged, "the e-stop in the state", 2.0)
+        assert wait_for(lambda: (s := live.published()) and s.engaged, "the e-stop in the state", 2.0)
         other.release()
-        _wait(lambda: (s := live.published()) and not s.engaged, "the release in the state", 2.0)
+        wait_for(lambda: (s := live.published()) and not s.engaged, "the release in the state", 2.0)
         other.torque(False)
-        st = _wait(lambda: (s := live.published()) and s.mode == "limp" and
+        st = wait_for(lambda: (s := live.published()) and s.mode == "limp" and
                    all(v.get("torque") is False for v in s.status.values()) and s, "torque off, read back", 5.0)
         assert set(st.status) == set(rig.servos) and not st.torque
         other.torque(True)
         daemon.live.simulator["main"].inject("overheat", id=2)
-        st = _wait(lambda: (s := live.published()) and s.alarms and s, "the alarm in the state", 10.0)
+        st = wait_for(lambda: (s := live.published()) and s.alarms and s, "the alarm in the state", 10.0)
         assert set(st.alarms) == {"elbow"}
-        st = _wait(lambda: (s := live.published()) and s.status["elbow"].get("error") and s, "the decoded error", 5.0)
+        st = wait_for(lambda: (s := live.published()) and s.status["elbow"].get("error") and s,
+                      "the decoded error", 5.0)
         assert "overheat" in st.status["elbow"]["error"].lower()
 
 
@@ -105,7 +97,7 @@ def test_the_studio_on_a_remote_rig_makes_no_query_per_frame_and_shows_unknown_w
     loop = ControlLoop(live, rig, rate=50.0, record_dir=tmp_path)
     try:
         loop.start()
-        _wait(lambda: loop.snapshot().state == "streaming" and loop.snapshot().frames > 3, "streaming")
+        wait_for(lambda: loop.snapshot().state == "streaming" and loop.snapshot().frames > 3, "streaming")
         ops = _count_queries(live)
         f0 = loop.snapshot().frames
         time.sleep(1.3)                                           # > STATUS_PERIOD: one status refresh
@@ -116,25 +108,25 @@ def test_the_studio_on_a_remote_rig_makes_no_query_per_frame_and_shows_unknown_w
         assert "ms old" in snap.link
 
         other.estop()                                             # engaged elsewhere: the studio sees it
-        _wait(lambda: loop.snapshot().state == "estop", "the studio showing the foreign e-stop", 5.0)
+        wait_for(lambda: loop.snapshot().state == "estop", "the studio showing the foreign e-stop", 5.0)
         other.release()
-        _wait(lambda: loop.snapshot().state == "streaming", "streaming again after the release", 5.0)
+        wait_for(lambda: loop.snapshot().state == "streaming", "streaming again after the release", 5.0)
         assert set(ops) <= {"stream", "stream_end"}               # per stream, not per frame
 
         real_pub = daemon._pub                                    # the daemon's state stops arriving
         daemon._pub = types.SimpleNamespace(put=lambda payload: None)
         try:
-            _wait(lambda: loop.snapshot().state == "unknown", "the studio showing the state unknown", 5.0)
+            wait_for(lambda: loop.snapshot().state == "unknown", "the studio showing the state unknown", 5.0)
             snap = loop.snapshot()
             assert "no state for" in snap.link
-            _wait(lambda: all(loop.snapshot().status[d].get("torque") is None for d in rig.servos),
+            wait_for(lambda: all(loop.snapshot().status[d].get("torque") is None for d in rig.servos),
                   "torque shown as unknown", 3.0)
             n = len(ops)
             time.sleep(0.3)
             assert len(ops) == n                                  # nothing sent while unknown
         finally:
             daemon._pub = real_pub
-        _wait(lambda: loop.snapshot().state == "streaming", "streaming again once the state is back", 5.0)
+        wait_for(lambda: loop.snapshot().state == "streaming", "streaming again once the state is back", 5.0)
     finally:
         loop.stop_loop()
         other.close()
@@ -179,7 +171,7 @@ def test_a_query_to_a_limp_or_stopped_daemon_is_answered_at_once_not_at_its_next
     with puppet.connect(rig, f"zenoh:{daemon.name}@{ep}") as live:
         for pause in (lambda: live.torque(False), lambda: (live.torque(True), live.estop())):
             pause()
-            _wait(lambda: (s := live.published(max_age=2.0)) and s.mode in ("limp", "estop"), "paused", 5.0)
+            wait_for(lambda: (s := live.published(max_age=2.0)) and s.mode in ("limp", "estop"), "paused", 5.0)
             times = []
             for _ in range(8):
                 time.sleep(0.037)                                 # at another phase of the tick each time

@@ -3,7 +3,6 @@ simulated servo through the daemon's safety layer (traffic log), and its e-stop 
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -12,17 +11,9 @@ from puppet.rig.loader import load_rig
 from puppet.studio.control import ControlLoop
 
 from goal_spy import goal_writes
-from remote_helpers import REPO
+from remote_helpers import REPO, wait_for
 
 pytestmark = pytest.mark.timeout(120)
-
-
-def _wait(cond, what, timeout=30.0):
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.05)
 
 
 def test_the_studio_drives_a_remote_rig_through_the_daemon(served, tmp_path):
@@ -33,21 +24,21 @@ def test_the_studio_drives_a_remote_rig_through_the_daemon(served, tmp_path):
     loop = ControlLoop(live, rig, rate=50.0, record_dir=tmp_path)
     try:
         loop.start()
-        _wait(lambda: loop.snapshot().state == "streaming" and loop.snapshot().frames > 3, "streaming")
+        wait_for(lambda: loop.snapshot().state == "streaming" and loop.snapshot().frames > 3, "streaming")
         tick = daemon.live.limits["j2"].to_ticks(math.radians(20))
         since = len(sim.log_records)
         loop.set_targets({"j2": math.radians(20)}, from_slider=True)
 
         def goals():
             return [(t, v) for t, sid, v in goal_writes(sim, since) if sid == 2]
-        _wait(lambda: any(v == tick for _, v in goals()), "the 20 deg goal on the daemon's bus")
+        wait_for(lambda: any(v == tick for _, v in goals()), "the 20 deg goal on the daemon's bus")
         writes = goals()
         assert writes[-1][0] - writes[0][0] >= 0.2           # slew-limited by the daemon (90 deg/s), no jump
         assert live.safety.last_goals()["j2"] == pytest.approx(math.radians(20), abs=0.01)
         loop.estop()
-        _wait(lambda: daemon.live.safety.engaged, "the daemon's e-stop")
+        wait_for(lambda: daemon.live.safety.engaged, "the daemon's e-stop")
         assert live.safety.engaged
-        _wait(lambda: loop.snapshot().state == "estop", "the studio showing the e-stop")
+        wait_for(lambda: loop.snapshot().state == "estop", "the studio showing the e-stop")
     finally:
         loop.stop_loop()
         live.close()
