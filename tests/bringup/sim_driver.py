@@ -287,3 +287,21 @@ def run_hardware_doc(root: Path) -> DocRun:
         for s in sims.values():
             s.stop()
     return run
+
+
+def check_wizard_setup(line, out: str, prompts: list) -> None:
+    """What ``puppet setup`` must have done to a factory line (every servo ID 1 at the factory baud): one
+    prompt per servo, each at its rig ID and baud with Return Delay 0, the summary line, and once all are
+    plugged together every servo answers at its own ID (nothing at ID 1 twice)."""
+    from puppet.bus.ops import scan_port
+    from puppet.servos.protocols import family_of
+    assert len(prompts) == len(line.servos)
+    baud = line.rig.buses[line.servos[0].bus].baud
+    for s in line.servos:
+        sid, code, rdt = line.state(s.dof)
+        assert (sid, family_of(s.model).baud_of(code), rdt) == (s.id, baud, 0), s.dof
+        assert f"{s.dof}: {s.model.name} found as ID 1 at {line.factory_baud} bit/s -> ID {s.id}" in out
+    assert f"setup: {len(line.servos)} set up, 0 skipped, 0 failed" in out
+    line.plug_all()
+    found = scan_port(line.url, [line.rig.buses[line.servos[0].bus].protocol], [baud])
+    assert sorted(r.id for r in found) == sorted(s.id for s in line.servos)

@@ -14,6 +14,8 @@ import yaml
 
 from puppet.cli import main
 
+from sim_driver import check_wizard_setup
+
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.timeout(120)
 
@@ -27,19 +29,7 @@ def test_factory_box_to_running_script(factory_line, plug_on_prompt, rig_copy, m
     assert all(line.state(s.dof)[0] == 1 for s in line.servos)          # factory: every servo is ID 1
     assert main(["setup", str(rig), "--port", line.url]) == 0
     out = capsys.readouterr().out
-    assert len(prompts) == len(line.servos)
-    baud = line.rig.buses[line.servos[0].bus].baud
-    from puppet.servos.protocols import family_of
-    for s in line.servos:
-        sid, code, rdt = line.state(s.dof)
-        assert (sid, family_of(s.model).baud_of(code), rdt) == (s.id, baud, 0), s.dof
-        assert f"{s.dof}: {s.model.name} found as ID 1 at {line.factory_baud} bit/s -> ID {s.id}" in out
-    assert f"setup: {len(line.servos)} set up, 0 skipped, 0 failed" in out
-    # all plugged together now: every servo answers at its own ID at the rig's baud, nothing at ID 1 twice
-    line.plug_all()
-    from puppet.bus.ops import scan_port
-    found = scan_port(line.url, [line.rig.buses[line.servos[0].bus].protocol], [baud])
-    assert sorted(r.id for r in found) == sorted(s.id for s in line.servos)
+    check_wizard_setup(line, out, prompts)
 
     def move_joints():
         for srv in line.sim.servos:

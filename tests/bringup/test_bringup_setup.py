@@ -7,7 +7,8 @@ import json
 import pytest
 
 from puppet.cli import main
-from puppet.servos.protocols import family_of
+
+from sim_driver import check_wizard_setup
 
 from pathlib import Path
 
@@ -23,18 +24,7 @@ def test_wizard_brings_factory_servos_to_rig_ids_and_baud(factory_line, plug_on_
     assert all(line.state(s.dof)[0] == 1 for s in line.servos)          # factory: every servo is ID 1
     assert main(["setup", str(RIGS / f"{rig}.yaml"), "--port", line.url]) == 0
     out = capsys.readouterr().out
-    assert len(prompts) == len(line.servos)
-    baud = line.rig.buses[line.servos[0].bus].baud
-    for s in line.servos:
-        sid, code, rdt = line.state(s.dof)
-        assert (sid, family_of(s.model).baud_of(code), rdt) == (s.id, baud, 0), s.dof
-        assert f"{s.dof}: {s.model.name} found as ID 1 at {line.factory_baud} bit/s -> ID {s.id}" in out
-    assert f"setup: {len(line.servos)} set up, 0 skipped, 0 failed" in out
-    # all plugged together now: every servo answers at its own ID at the rig's baud, nothing at ID 1 twice
-    line.plug_all()
-    from puppet.bus.ops import scan_port
-    found = scan_port(line.url, [line.rig.buses[line.servos[0].bus].protocol], [baud])
-    assert sorted(r.id for r in found) == sorted(s.id for s in line.servos)
+    check_wizard_setup(line, out, prompts)
 
 
 def test_wizard_is_resumable_and_only(factory_line, plug_on_prompt, capsys):

@@ -8,9 +8,7 @@ import pytest
 
 import puppet
 
-ROOT = Path(__file__).resolve().parents[2]
-RIGS = ROOT / "configs" / "rigs"
-SCRIPTS = ROOT / "configs" / "scripts"
+from motion_helpers import RIGS
 
 
 @pytest.fixture(scope="session")
@@ -38,3 +36,4 @@ def write_script(tmp_path: Path) -> Callable[[str, str], Path]:
         return p
 
     return write
+

@@ -16,11 +16,11 @@ from puppet.motion.player import FRAME_IK_OPTIONS, Player
 from puppet.motion.runner import run_timeline
 from puppet.motion.stats import summarize
 
+from motion_helpers import Q_TOL, assert_same_frames
 from goal_spy import goal_writes
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "configs" / "scripts"
 IK_SCRIPTS = ["so101_pick", "planar_square", "marionette_routine"]   # the shipped scripts with IK steps
-Q_TOL = 1e-8     # [rad or m]; the frames come out bit-identical here, this leaves room for float reordering
 
 # a pose keyframe track on the left hand (absolute targets: one stretch), a set track shaping a chain DoF
 # (a fixed null-space rest), an add track on the locked waist and on a chain DoF (offsets that change the
@@ -65,26 +65,11 @@ def _both(tl, rig, ik_options=None):
     return per_frame, plan.frames, plan.stats
 
 
-def _same(a, b, sk) -> None:
-    assert len(a) == len(b)
-    for fa, fb in zip(a, b):
-        assert fa.t == fb.t
-        assert np.abs(fa.q - fb.q).max() <= Q_TOL
-        assert (fa.ik is None) == (fb.ik is None)
-        if fa.ik is not None:
-            assert fa.ik.converged == fb.ik.converged
-            assert fb.ik.position_error == pytest.approx(fa.ik.position_error, abs=1e-9)
-            for name, tg in fa.targets.items():       # the same target, the same effector position reached
-                assert np.array_equal(tg.position, fb.targets[name].position)
-                pa, pb = sk.frame(fa.q, name)[:3, 3], sk.frame(fb.q, name)[:3, 3]
-                assert np.linalg.norm(pa - pb) <= 1e-9
-
-
 @pytest.mark.parametrize("name", IK_SCRIPTS)
 def test_planned_frames_equal_the_per_frame_player_on_the_shipped_ik_scripts(name: str) -> None:
     tl, rig = load_timeline(SCRIPTS / f"{name}.yaml")
     a, b, st = _both(tl, rig)
-    _same(a, b, rig.skeleton)
+    assert_same_frames(a, b, rig.skeleton)
     ik = sum(1 for f in a if f.ik is not None)
     assert st.ik_frames == ik > 100
     assert st.mismatches == 0
@@ -96,7 +81,7 @@ def test_planned_frames_equal_the_per_frame_player_with_poses_layers_and_locked_
         write_script, marionette) -> None:
     tl = compile_script(load_script(write_script(SYNTHETIC)), marionette)
     a, b, st = _both(tl, marionette)
-    _same(a, b, marionette.skeleton)
+    assert_same_frames(a, b, marionette.skeleton)
     assert st.ik_frames == len(a) == 151 and st.mismatches == 0
     assert st.batches == 1 and st.batched == 151            # absolute keyframes: one stretch
     assert all(f.ik is not None and f.ik.converged for f in b)
@@ -108,14 +93,14 @@ def test_planned_frames_equal_the_per_frame_player_with_poses_layers_and_locked_
 def test_planned_frames_equal_the_per_frame_player_on_the_numpy_path(write_script, marionette) -> None:
     tl = compile_script(load_script(write_script(SYNTHETIC.replace("duration: 3", "duration: 0.5"))), marionette)
     a, b, st = _both(tl, marionette, {**FRAME_IK_OPTIONS, "backend": "numpy"})
-    _same(a, b, marionette.skeleton)
+    assert_same_frames(a, b, marionette.skeleton)
     assert st.batched == st.ik_frames == 26 and st.mismatches == 0
 
 
 def test_ik_failures_are_the_same_frames_as_per_frame_and_counted_by_the_run(write_script, so101) -> None:
     tl = compile_script(load_script(write_script(UNREACHABLE)), so101)
     a, b, st = _both(tl, so101)
-    _same(a, b, so101.skeleton)
+    assert_same_frames(a, b, so101.skeleton)
     missed = [f.t for f in b if not f.ik.converged]
     assert 5 <= len(missed) < len(b) - 20 and st.batched > 0
     logs = {}
@@ -177,7 +162,7 @@ def test_a_fixed_rest_in_the_ik_options_is_kept_for_every_batched_frame(write_sc
     tl = compile_script(load_script(write_script(SYNTHETIC.replace("duration: 3", "duration: 1"))), marionette)
     rest = marionette.rest() + 0.3                   # partly outside the limits: clipped alike on both paths
     a, b, st = _both(tl, marionette, {**FRAME_IK_OPTIONS, "rest": rest})
-    _same(a, b, marionette.skeleton)
+    assert_same_frames(a, b, marionette.skeleton)
     assert st.batched == st.ik_frames == 51 and st.mismatches == 0
 
 
@@ -189,7 +174,7 @@ def test_a_frame_the_batch_did_not_foresee_is_solved_per_frame_and_the_rest_reba
     monkeypatch.setattr(ahead._Stretch, "take",
                         lambda self, row, *a: None if self.start + row == 20 else take(self, row, *a))
     a, b, st = _both(tl, marionette)
-    _same(a, b, marionette.skeleton)
+    assert_same_frames(a, b, marionette.skeleton)
     assert st.mismatches == 1 and st.batches == 2 and st.batched == st.ik_frames - 1 == 50
 
 

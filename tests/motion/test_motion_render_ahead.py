@@ -10,9 +10,7 @@ from puppet.cli.motion_commands import render_frames
 from puppet.motion import load_timeline
 from puppet.motion.player import Player
 
-from conftest import RIGS, SCRIPTS
-
-Q_TOL = 1e-8     # [rad or m], as tests/motion/test_motion_ahead.py
+from motion_helpers import RIGS, SCRIPTS, assert_same_frames
 
 
 @pytest.mark.parametrize("script, fps", [("so101_pick", 15.0), ("planar_square", 15.0),
@@ -25,15 +23,7 @@ def test_render_frames_are_the_per_frame_players(script, fps) -> None:
     times = np.append(np.arange(0.0, timeline.duration, 1.0 / fps), timeline.duration)
     want = Player(load_timeline(SCRIPTS / f"{script}.yaml", None)[0], rig.skeleton, q).frames(times)
     assert len(got) == len(want) == len(times)
-    for a, b in zip(want, got):
-        assert a.t == b.t
-        assert np.abs(a.q - b.q).max() <= Q_TOL
-        assert (a.ik is None) == (b.ik is None)
-        if a.ik is not None:
-            assert a.ik.converged == b.ik.converged
-        assert a.targets.keys() == b.targets.keys()
-        for name, tg in a.targets.items():
-            assert np.array_equal(tg.position, b.targets[name].position)
+    assert_same_frames(want, got, rig.skeleton)
 
 
 def test_render_of_a_script_without_ik_is_the_players() -> None:

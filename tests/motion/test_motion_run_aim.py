@@ -16,7 +16,7 @@ from puppet.motion.ahead import plan_frames
 from puppet.motion.runner import run_timeline
 from puppet.motion.stats import summarize
 
-from conftest import RIGS
+from motion_helpers import RIGS
 
 #: a reachable point, then one straight up past the neck's tilt limit (IK misses it by degrees)
 SCRIPT = ("rig: {rigs}/animatronic_head.yaml\nrate: 50\nduration: 2.0\ntracks:\n"
